@@ -21,7 +21,7 @@ import numpy as np
 import torch
 
 from topomesh.codec import container as C
-from topomesh.codec import layout_morton, layout_packed
+from topomesh.codec import fast_morton, layout_morton, layout_packed
 from topomesh.codec.errors import CodecError
 from topomesh.codec.quantize import MAX_LEVELS, MAX_OFFSET_BITS
 from topomesh.codec.records import check_normalisation, grid_from_records, records_from_grid
@@ -69,8 +69,16 @@ def _stage(lossless_stage) -> tuple[int, int]:
     raise CodecError(f"lossless_stage must be True, False or one of {sorted(C.COMPRESSORS)}, got {lossless_stage!r}")
 
 
+ENGINES = ("warp", "numpy")
+
+
+def _check_engine(engine: str) -> None:
+    if engine not in ENGINES:
+        raise CodecError(f"engine must be one of {ENGINES}, got {engine!r}")
+
+
 def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = True, *,
-           offset_levels: int | None = None, level: int | None = None) -> bytes:
+           offset_levels: int | None = None, level: int | None = None, engine: str = "warp") -> bytes:
     """Serialise a DMCGrid (any device) into ``.dmc`` bytes.
 
     Args:
@@ -81,7 +89,10 @@ def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = Tr
         offset_levels: quantisation levels per coordinate, 2..65536, instead of ``2**offset_bits``
             (a step of 1/levels voxel, to match an error budget between two bit depths).
         level: compressor level (zstd default 3, up to 22; zlib/lzma default 6).
+        engine: "warp" (compiled kernels for the Morton layout, ``fast_morton``; the numpy path where
+            they do not apply) or "numpy" (the reference implementation); both write the same bytes.
     """
+    _check_engine(engine)
     if offset_levels is None:
         if not isinstance(offset_bits, int | np.integer) or not 1 <= offset_bits <= MAX_OFFSET_BITS:
             raise CodecError(f"offset_bits must be an integer in [1, {MAX_OFFSET_BITS}], got {offset_bits!r}")
@@ -92,13 +103,18 @@ def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = Tr
         levels = int(offset_levels)
     layout, compressor = _stage(lossless_stage)
     origin, voxel_size = check_normalisation(grid.origin, grid.voxel_size)
-    rec, codes = records_from_grid(grid, levels, morton=layout == C.LAYOUT_MORTON)
-    if layout == C.LAYOUT_PACKED:
-        streams, flags = layout_packed.write(rec, grid.res, levels), 0
+    fast = fast_morton.write(grid, levels) if layout == C.LAYOUT_MORTON and engine == "warp" else None
+    if fast is not None:
+        streams, flags, n, rows, exc = fast
     else:
-        streams, flags = layout_morton.write(rec, codes, grid.res, levels)
-    header = C.Header(C.FORMAT_VERSION, layout, compressor, flags, levels, int(grid.res), rec.num_voxels,
-                      rec.q.shape[0], rec.exception_rows.shape[0], origin, voxel_size)
+        rec, codes = records_from_grid(grid, levels, morton=layout == C.LAYOUT_MORTON)
+        if layout == C.LAYOUT_PACKED:
+            streams, flags = layout_packed.write(rec, grid.res, levels), 0
+        else:
+            streams, flags = layout_morton.write(rec, codes, grid.res, levels)
+        n, rows, exc = rec.num_voxels, rec.q.shape[0], rec.exception_rows.shape[0]
+    header = C.Header(C.FORMAT_VERSION, layout, compressor, flags, levels, int(grid.res), n, rows, exc, origin,
+                      voxel_size)
     return C.write_container(header, streams, level)
 
 
@@ -128,10 +144,13 @@ def _check_counts(h: C.Header, streams: list[C.Stream], max_voxels: int) -> None
             raise CodecError(f"stream {s.name!r} declares {s.raw_size} bytes, more than {most} for {n} voxels")
 
 
-def decode(data: bytes, device: torch.device | str = "cpu", *, max_voxels: int = DEFAULT_MAX_VOXELS) -> DMCGrid:
+def decode(data: bytes, device: torch.device | str = "cpu", *, max_voxels: int = DEFAULT_MAX_VOXELS,
+           engine: str = "warp") -> DMCGrid:
     """Parse ``.dmc`` bytes back into a DMCGrid on ``device``; CodecError on any invalid input.
 
-    ``max_voxels`` bounds what a (valid-looking) file may make the decoder allocate."""
+    ``max_voxels`` bounds what a (valid-looking) file may make the decoder allocate; ``engine`` as
+    in ``encode`` (both give the same grid)."""
+    _check_engine(engine)
     header, streams, start = C.read_header(data)
     _check_counts(header, streams, max_voxels)
     view = memoryview(data)
@@ -142,6 +161,9 @@ def decode(data: bytes, device: torch.device | str = "cpu", *, max_voxels: int =
     h = header
     if h.layout == C.LAYOUT_PACKED:
         rec = layout_packed.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions)
+    elif engine == "warp" and h.num_voxels:
+        return fast_morton.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags, h.origin,
+                                h.voxel_size, device)
     else:
         rec = layout_morton.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags)
     return grid_from_records(rec, h.res, h.levels, h.origin, h.voxel_size, device)

@@ -67,9 +67,13 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
 
 
 def write_exceptions(rec: VoxelRecords) -> list[bytes]:
-    rows = rec.exception_rows
+    return exception_streams(rec.exception_rows, rec.exception_offsets)
+
+
+def exception_streams(rows: np.ndarray, offsets: np.ndarray) -> list[bytes]:
+    """The two exception streams of row ids (E,) increasing and their offsets (E, 3)."""
     deltas = np.diff(rows, prepend=0)
-    return [P.byte_planes(deltas, 8), np.ascontiguousarray(rec.exception_offsets, dtype="<f4").tobytes()]
+    return [P.byte_planes(deltas, 8), np.ascontiguousarray(offsets, dtype="<f4").tobytes()]
 
 
 def read_exceptions(rows_data: bytes, offsets_data: bytes, rows: int, exc: int) -> tuple[np.ndarray, np.ndarray]:

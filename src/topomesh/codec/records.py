@@ -72,9 +72,10 @@ def pack_split_bits(split: np.ndarray) -> np.ndarray:
     return b[:, 0] | (b[:, 1] << 1) | (b[:, 2] << 2)
 
 
-def records_from_grid(grid: DMCGrid, levels: int, morton: bool) -> tuple[VoxelRecords, np.ndarray | None]:
-    """Check and quantise a grid's record to ``levels`` levels a coordinate. With ``morton`` the voxels are sorted in
-    Morton order (CodecError on duplicates) and their sorted codes returned as well."""
+def grid_arrays(grid: DMCGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Check a grid's fields and return them as CPU numpy arrays: coords (N, 3) int64, corner_occ
+    (N, 8) bool, verts (N, 4, 3) float32 or float64, split_bits (N, 3) bool (coordinates not yet
+    checked against ``res``)."""
     res = grid.res
     if not isinstance(res, int | np.integer) or not 1 <= res <= MAX_RES:
         raise CodecError(f"grid.res must be an integer in [1, {MAX_RES}], got {res!r}")
@@ -86,6 +87,15 @@ def records_from_grid(grid: DMCGrid, levels: int, morton: bool) -> tuple[VoxelRe
     occ = _numpy(grid.corner_occ, "corner_occ", (n, 8), "bool")
     verts = _numpy(grid.verts, "verts", (n, T.MAX_GROUPS, 3), "float")
     split = _numpy(grid.split_bits, "split_bits", (n, 3), "bool")
+    return coords, occ, verts, split
+
+
+def records_from_grid(grid: DMCGrid, levels: int, morton: bool) -> tuple[VoxelRecords, np.ndarray | None]:
+    """Check and quantise a grid's record to ``levels`` levels a coordinate. With ``morton`` the voxels are sorted in
+    Morton order (CodecError on duplicates) and their sorted codes returned as well."""
+    res = grid.res
+    coords, occ, verts, split = grid_arrays(grid)
+    n = coords.shape[0]
     if n and (coords.min() < 0 or coords.max() >= res):
         raise CodecError(f"grid.coords must lie in [0, {res}), got values in [{coords.min()}, {coords.max()}]")
     case, split8 = pack_bytes_as_bits(occ), pack_split_bits(split)

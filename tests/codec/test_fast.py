@@ -1,0 +1,142 @@
+"""The warp kernels (``fast_morton``) against the numpy reference: the same bytes from the same grid, the
+same grid from the same bytes, and the same verdict on damaged files."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from tests.codec.grids import offsets_out_of_cell, random_grid, shape_grid
+from tests.codec.test_bad_input import with_size
+from tests.codec.test_fuzz import mutate, mutations
+
+from topomesh.codec import CodecError, decode, encode
+from topomesh.codec.container import HEADER
+from topomesh.geometry.dmc_grid import DMCGrid
+
+# levels: 1 bit, digits 3 a byte, 2 a byte, one byte (not a power of two), two byte planes
+LEVELS = [2, 5, 16, 17, 300, 1 << 10, 1 << 16]
+
+
+def shuffled(grid: DMCGrid, seed: int = 0) -> DMCGrid:
+    perm = torch.randperm(grid.num_voxels, generator=torch.Generator().manual_seed(seed))
+    return DMCGrid(grid.res, grid.coords[perm], grid.corner_occ[perm], grid.verts[perm], grid.split_bits[perm],
+                   grid.origin, grid.voxel_size)
+
+
+def disagreeing_corners(grid: DMCGrid) -> DMCGrid:
+    occ = grid.corner_occ.clone()
+    occ[:5, 7] = ~occ[:5, 7]
+    return DMCGrid(grid.res, grid.coords, occ, grid.verts, grid.split_bits, grid.origin, grid.voxel_size)
+
+
+GRIDS = {
+    "torus": lambda: shape_grid("torus"),
+    "two_spheres_shuffled": lambda: shuffled(shape_grid("two_spheres", res=20)),
+    "box_res_not_power_of_two": lambda: shape_grid("box", res=13),
+    "random": lambda: random_grid(0),
+    "random_all_split_bits": lambda: shuffled(random_grid(1, res=7, all_split_bits=True), 1),
+    "outside_cell": lambda: offsets_out_of_cell(shape_grid("torus", res=16)),
+    "disagreeing_corners": lambda: disagreeing_corners(shape_grid("torus", res=12)),
+    "one_voxel": lambda: _one_voxel(),
+}
+
+
+def _one_voxel() -> DMCGrid:
+    g = random_grid(2, res=3)
+    return DMCGrid(g.res, g.coords[:1], g.corner_occ[:1], g.verts[:1], g.split_bits[:1], g.origin, g.voxel_size)
+
+
+def assert_same_grid(a: DMCGrid, b: DMCGrid) -> None:
+    assert (a.res, a.origin, a.voxel_size) == (b.res, b.origin, b.voxel_size)
+    for field in ("coords", "corner_occ", "verts", "split_bits"):
+        x, y = getattr(a, field), getattr(b, field)
+        assert x.dtype == y.dtype and torch.equal(x, y), field
+
+
+@pytest.mark.parametrize("name", sorted(GRIDS))
+def test_same_bytes_and_grid_as_the_reference(name):
+    grid = GRIDS[name]()
+    for levels in LEVELS:
+        for stage in (True, "none"):
+            ref = encode(grid, lossless_stage=stage, offset_levels=levels, engine="numpy")
+            assert encode(grid, lossless_stage=stage, offset_levels=levels, engine="warp") == ref, levels
+            assert_same_grid(decode(ref, engine="warp"), decode(ref, engine="numpy"))
+
+
+def test_remeshed_surface_matches_the_reference(shared_meshes):
+    pipeline = pytest.importorskip("topomesh.remesh.pipeline", reason="topomesh.remesh not available")
+    io = pytest.importorskip("topomesh.remesh.io", reason="topomesh.remesh.io not available")
+    verts, faces = io.load_mesh(shared_meshes / "fandisk.obj")
+    grid = pipeline.remesh(verts, faces, 64, device="cpu").dmc
+    for levels in (5, 1 << 10):
+        ref = encode(grid, offset_levels=levels, engine="numpy")
+        assert encode(grid, offset_levels=levels) == ref
+        assert_same_grid(decode(ref), decode(ref, engine="numpy"))
+
+
+def test_int32_coords_and_float64_verts_take_their_paths():
+    grid = shape_grid("box", res=9)
+    as_int32 = DMCGrid(grid.res, grid.coords.int(), grid.corner_occ, grid.verts, grid.split_bits)
+    as_double = DMCGrid(grid.res, grid.coords, grid.corner_occ, grid.verts.double(), grid.split_bits)
+    for g in (as_int32, as_double):
+        assert encode(g, 6) == encode(g, 6, engine="numpy")
+
+
+@pytest.mark.parametrize("engine", ["warp", "numpy"])
+def test_invalid_grids_are_refused_before_any_kernel(engine):
+    grid = shape_grid("box", res=9)
+    fields = (grid.coords, grid.corner_occ, grid.verts, grid.split_bits)
+    dup = DMCGrid(grid.res, *(torch.cat([t, t[:3]]) for t in fields))
+    with pytest.raises(CodecError, match="3 duplicate"):
+        encode(dup, 6, engine=engine)
+    outside = DMCGrid(5, grid.coords, grid.corner_occ, grid.verts, grid.split_bits)
+    with pytest.raises(CodecError, match=r"lie in \[0, 5\)"):
+        encode(outside, 6, engine=engine)
+    nan = grid.verts.clone()
+    nan[0, 0, 1] = float("nan")
+    with pytest.raises(CodecError, match="NaN"):
+        encode(DMCGrid(grid.res, grid.coords, grid.corner_occ, nan, grid.split_bits), 6, engine=engine)
+    with pytest.raises(CodecError, match="engine"):
+        encode(grid, 6, engine="cuda")
+
+
+@pytest.fixture(scope="module")
+def seeds() -> list[bytes]:
+    torus, rand = shape_grid("torus", res=8), random_grid(0, res=4, all_split_bits=True)
+    return [encode(torus, 5), encode(rand, 4, "none"), encode(rand, 2, True),
+            encode(offsets_out_of_cell(torus), lossless_stage="none", offset_levels=300)]
+
+
+def verdict(data: bytes, engine: str):
+    try:
+        return decode(data, engine=engine)
+    except CodecError:
+        return None
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(which=st.integers(0, 3), ops=mutations())
+def test_damaged_files_get_the_reference_verdict(seeds, which, ops):
+    """With size and CRC fixed, the kernels see the damage; they refuse exactly what the reference refuses."""
+    b = mutate(seeds[which], ops)
+    data = with_size(bytes(b)) if len(b) >= HEADER.size else bytes(b)
+    fast, ref = verdict(data, "warp"), verdict(data, "numpy")
+    assert (fast is None) == (ref is None)
+    if ref is not None:
+        assert_same_grid(fast, ref)
+
+
+@pytest.mark.gpu
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_grid_in_and_out():
+    grid = shape_grid("torus")
+    cuda = DMCGrid(grid.res, grid.coords.cuda(), grid.corner_occ.cuda(), grid.verts.cuda(), grid.split_bits.cuda(),
+                   grid.origin, grid.voxel_size)
+    data = encode(cuda, 8)
+    assert data == encode(grid, 8, engine="numpy")
+    back = decode(data, device="cuda")
+    assert back.verts.is_cuda
+    assert_same_grid(DMCGrid(back.res, back.coords.cpu(), back.corner_occ.cpu(), back.verts.cpu(),
+                             back.split_bits.cpu(), back.origin, back.voxel_size), decode(data, engine="numpy"))
