@@ -67,6 +67,16 @@ def worker(a) -> dict:
     if dev.type == "cuda":
         torch.cuda.synchronize(dev)
     sec = time.perf_counter() - t0
+    if a.profile:
+        from torch.profiler import ProfilerActivity, profile
+
+        acts = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if dev.type == "cuda" else [])
+        with profile(activities=acts) as prof:
+            for i in range(3):
+                step(i)
+        key = "self_cuda_time_total" if dev.type == "cuda" else "self_cpu_time_total"
+        print(f"--- profile of 3 steps, res {a.res} ---", file=sys.stderr)
+        print(prof.key_averages().table(sort_by=key, row_limit=a.profile), file=sys.stderr)
     peak = (torch.cuda.max_memory_allocated(dev) if dev.type == "cuda"
             else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
     voxels = sum(g.num_voxels for b in batches for g in b.gts) / max(1, sum(len(b) for b in batches))
@@ -88,6 +98,8 @@ def main(argv=None) -> int:
                     help="torch threads (more threads on shared cores are much slower)")
     ap.add_argument("--cache", default=str(REPO / "outputs" / "cache"))
     ap.add_argument("--override", nargs="*", default=[], help="Hydra overrides of conf/train.yaml")
+    ap.add_argument("--profile", type=int, default=0, metavar="ROWS",
+                    help="after timing, print the top ROWS profiler ops of 3 steps (torch.profiler)")
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
@@ -100,8 +112,10 @@ def main(argv=None) -> int:
     for r in ress:
         cmd = [sys.executable, __file__, "--worker", "--device", a.device, "--res", str(r), "--steps", str(a.steps),
                "--warmup", str(a.warmup), "--batch-size", str(a.batch_size), "--shapes", str(a.shapes),
-               "--threads", str(a.threads), "--cache", a.cache, "--override", *a.override]
+               "--threads", str(a.threads), "--cache", a.cache, "--profile", str(a.profile), "--override", *a.override]
         p = subprocess.run(cmd, capture_output=True, text=True)
+        if a.profile:
+            print(p.stderr[p.stderr.find("--- profile"):])
         line = next((ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")), None)
         if p.returncode or line is None:
             print(f"res {r}: failed\n{p.stderr[-3000:]}", file=sys.stderr)

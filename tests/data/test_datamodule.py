@@ -140,6 +140,19 @@ def test_cache_is_reused_and_keyed_by_content_and_settings(tmp_path, cache):
     assert MeshFolderSource(str(src)).prepared_root(s16, cache, progress=False).is_dir()
 
 
+def test_include_patterns_select_files_and_key_the_cache(tmp_path, cache):
+    src = tmp_path / "meshes"
+    write_cad_shapes(src, 3, seed=7)
+    names = sorted(p.name for p in src.glob("*.obj"))
+    s16 = PrepareSettings(res=16, samples=256)
+    one = MeshFolderSource(str(src), include=names[1]).prepared_root(s16, cache, progress=False)
+    assert [r["id"] for r in mf.read_manifest(one)] == [names[1].removesuffix(".obj")]
+    two = prepare_cached(src, s16, cache, "t", progress=False, include=names[:2])
+    assert two != one and len(mf.read_manifest(two)) == 2
+    with pytest.raises(DataSourceError, match=r"no mesh file matching \['nothing\*'\]"):
+        MeshFolderSource(str(src), include=["nothing*"]).prepared_root(s16, cache, progress=False)
+
+
 def test_prepared_source_checks_its_settings(tmp_path, cache):
     root = ProceduralSource(2, seed=0).prepared_root(PrepareSettings(res=16, samples=1024), cache, progress=False)
     ps = PreparedSource(str(root))

@@ -14,11 +14,12 @@ redoes the others, and retries the failed ones only with ``retry_failed``.
 from __future__ import annotations
 
 import csv
+import fnmatch
 import json
 import re
 import time
 import traceback
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -55,17 +56,28 @@ def _safe_id(text: str) -> str:
     return re.sub(r"[^A-Za-z0-9._-]+", "_", text).strip("._") or "item"
 
 
-def discover(src) -> list[Item]:
-    """Items of a folder (recursively, every file trimesh can read) or a listing file, by id."""
+def mesh_files(folder: Path, include: Sequence[str] | None = None) -> list[Path]:
+    """Sorted mesh files under ``folder`` (recursively); with ``include``, only those whose path relative
+    to ``folder`` matches one of the glob patterns (e.g. ``["fandisk.obj", "cad/*.stl"]``)."""
+    files = [p for p in sorted(folder.rglob("*")) if p.is_file() and p.suffix.lower() in MESH_SUFFIXES]
+    if include is not None:
+        files = [p for p in files if any(fnmatch.fnmatch(p.relative_to(folder).as_posix(), g) for g in include)]
+    return files
+
+
+def discover(src, include: Sequence[str] | None = None) -> list[Item]:
+    """Items of a folder (recursively, every file trimesh can read, or those matching ``include``) or a
+    listing file, by id."""
     src = Path(src)
     if not src.exists():
         raise FileNotFoundError(f"{src}: no such folder or listing file")
     items: list[Item] = []
     if src.is_dir():
-        for p in sorted(src.rglob("*")):
-            if p.is_file() and p.suffix.lower() in MESH_SUFFIXES:
-                rel = p.relative_to(src).with_suffix("")
-                items.append(Item(_safe_id("__".join(rel.parts)), str(p)))
+        for p in mesh_files(src, include):
+            rel = p.relative_to(src).with_suffix("")
+            items.append(Item(_safe_id("__".join(rel.parts)), str(p)))
+    elif include is not None:
+        raise ValueError(f"{src}: include patterns select files of a folder, not of a listing file")
     else:
         items = [Item(_safe_id(i), str(_resolve(src, p))) for i, p in _read_listing(src)]
     seen: dict[str, str] = {}
@@ -204,13 +216,15 @@ def load_state(out: Path, settings: PrepareSettings) -> tuple[dict[str, dict], l
 
 
 def prepare_dataset(src, out, settings: PrepareSettings, *, workers: int = 1, backend: str = "local",
-                    retry_failed: bool = False, limit: int | None = None, progress: bool = True) -> PrepareReport:
-    """Prepare every item of ``src`` into ``out`` (see the module docstring)."""
+                    retry_failed: bool = False, limit: int | None = None, progress: bool = True,
+                    include: Sequence[str] | None = None) -> PrepareReport:
+    """Prepare every item of ``src`` (those matching ``include``, see ``discover``) into ``out`` (see the
+    module docstring)."""
     from topomesh.data.backends import run_items
 
     t0 = time.perf_counter()
     out = Path(out)
-    items = discover(src)
+    items = discover(src, include)
     if limit is not None:
         items = items[:limit]
     good, dropped = load_state(out, settings)

@@ -21,24 +21,24 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from topomesh.data import manifest as mf
-from topomesh.data.prepare import MESH_SUFFIXES, PrepareSettings, prepare_dataset
+from topomesh.data.prepare import MESH_SUFFIXES, PrepareSettings, mesh_files, prepare_dataset
 
 
 class DataSourceError(ValueError):
     """A data source that cannot be used (missing folder, empty data set, absent local copy)."""
 
 
-def folder_digest(folder: Path) -> str:
-    """SHA-256 over the sorted relative paths and contents of every mesh file under ``folder``."""
+def folder_digest(folder: Path, include: Sequence[str] | None = None) -> str:
+    """SHA-256 over the sorted relative paths and contents of every mesh file under ``folder`` (those
+    matching ``include``)."""
     h = hashlib.sha256()
-    n = 0
-    for p in sorted(folder.rglob("*")):
-        if p.is_file() and p.suffix.lower() in MESH_SUFFIXES:
-            h.update(str(p.relative_to(folder)).encode())
-            h.update(mf.sha256_file(p).encode())
-            n += 1
-    if n == 0:
-        raise DataSourceError(f"{folder} holds no mesh file ({', '.join(sorted(MESH_SUFFIXES))})")
+    files = mesh_files(folder, include)
+    for p in files:
+        h.update(str(p.relative_to(folder)).encode())
+        h.update(mf.sha256_file(p).encode())
+    if not files:
+        what = f"matching {list(include)}" if include is not None else f"({', '.join(sorted(MESH_SUFFIXES))})"
+        raise DataSourceError(f"{folder} holds no mesh file {what}")
     return h.hexdigest()
 
 
@@ -47,12 +47,13 @@ def settings_digest(settings: PrepareSettings) -> str:
 
 
 def prepare_cached(folder: Path, settings: PrepareSettings, cache_dir: Path, name: str, *, workers: int = 0,
-                   progress: bool = True) -> Path:
-    """Prepare the meshes of ``folder`` into ``cache_dir/prepared/<name>-r<res>-<remesher>-<key>``
-    (key: the folder's content digest and the settings) and return that folder."""
-    key = hashlib.sha256((folder_digest(folder) + settings_digest(settings)).encode()).hexdigest()[:16]
+                   progress: bool = True, include: Sequence[str] | None = None) -> Path:
+    """Prepare the meshes of ``folder`` (those matching the glob patterns ``include``) into
+    ``cache_dir/prepared/<name>-r<res>-<remesher>-<key>`` (key: the selected files' content digest and
+    the settings) and return that folder."""
+    key = hashlib.sha256((folder_digest(folder, include) + settings_digest(settings)).encode()).hexdigest()[:16]
     out = Path(cache_dir) / "prepared" / f"{name}-r{settings.res}-{settings.remesher}-{key}"
-    report = prepare_dataset(folder, out, settings, workers=workers, progress=progress)
+    report = prepare_dataset(folder, out, settings, workers=workers, progress=progress, include=include)
     if report.total and report.failed == report.total - report.skipped and not mf.read_manifest(out):
         failures = mf.current_failures(out, set())
         first = next(iter(failures.values()), {})
@@ -109,20 +110,23 @@ class ProceduralSource(DataSource):
 
 
 class MeshFolderSource(DataSource):
-    """Every mesh file under ``root`` (recursively), remeshed once per resolution and remesher
-    settings into the cache."""
+    """Every mesh file under ``root`` (recursively), or those whose relative path matches one of the
+    glob patterns ``include``, remeshed once per resolution and remesher settings into the cache."""
 
-    def __init__(self, root: str):
+    def __init__(self, root: str, include: Sequence[str] | None = None):
         self.root = Path(root).expanduser()
         if not self.root.is_dir():
             raise DataSourceError(f"data.source.root: mesh folder not found: {self.root}")
+        if isinstance(include, str):
+            include = [include]
+        self.include = None if include is None else [str(g) for g in include]
 
     def prepared_root(self, settings, cache_dir, *, workers=0, progress=True) -> Path:
         return prepare_cached(self.root, settings, cache_dir, f"folder-{self.root.name}", workers=workers,
-                              progress=progress)
+                              progress=progress, include=self.include)
 
     def describe(self) -> str:
-        return f"mesh folder {self.root}"
+        return f"mesh folder {self.root}" + (f" ({', '.join(self.include)})" if self.include else "")
 
 
 class PreparedSource(DataSource):
