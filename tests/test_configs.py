@@ -129,11 +129,20 @@ def test_trainer_options_instantiate(tmp_path, trainer):
         assert t.world_size == 1
 
 
+GPU_EXPERIMENTS = {"overfit"}  # full-resolution runs (paper Table 3); the others run on a CPU
+
+
 @pytest.mark.parametrize("experiment", options("experiment"))
-def test_experiments_compose_and_instantiate(tmp_path, experiment):
-    cfg = compose_cfg("train", tmp_path, [f"experiment={experiment}"])
+def test_experiments_compose_and_instantiate(tmp_path, request, experiment):
+    extra = []
+    if experiment == "overfit":  # reads the real meshes in place
+        extra = [f"paths.meshes_dir={request.getfixturevalue('shared_meshes')}"]
+    cfg = compose_cfg("train", tmp_path, [f"experiment={experiment}", *extra])
     check_config(cfg)
-    assert cfg.trainer.accelerator == "cpu" and cfg.trainer.max_steps <= 500
+    if experiment in GPU_EXPERIMENTS:
+        assert cfg.trainer.accelerator == "auto" and cfg.data.res == 128
+    else:
+        assert cfg.trainer.accelerator == "cpu" and cfg.trainer.max_steps <= 500
     model = hydra.utils.instantiate(cfg.model)
     dm = hydra.utils.instantiate(cfg.data)
     assert model.net.res == dm.res == cfg.data.res
