@@ -40,7 +40,10 @@ def _tables() -> dict[str, wp.array]:
     init_warp()
     owned, rank, transfer = occupancy_tables()
     crossing = (Q.CORNER0_CROSSING.astype(np.int32) << np.arange(3, dtype=np.int32)).sum(axis=1)
-    host = {"rows_per_case": Q.ROWS_PER_CASE.astype(np.int32), "crossing": crossing.astype(np.int32),
+    spread = np.zeros(1024, dtype=np.uint64)
+    for bit in range(10):
+        spread |= ((np.arange(1024, dtype=np.uint64) >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit)
+    host = {"spread": spread, "rows_per_case": Q.ROWS_PER_CASE.astype(np.int32), "crossing": crossing.astype(np.int32),
             "popcount": np.array([bin(i).count("1") for i in range(256)], dtype=np.int32),
             "owned": owned, "rank": rank.astype(np.int32), "transfer": np.ascontiguousarray(transfer)}
     return {k: wp.array(v, device=CPU) for k, v in host.items()}
@@ -95,106 +98,86 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     if n == 0 or verts.dtype != np.float32 or n >= 1 << 29:
         return None
     tab = _tables()
-    w_coords = _wp(coords, wp.int64)
     codes = wp.empty(n, dtype=wp.uint64, device=CPU)
-    case_in = wp.empty(n, dtype=wp.uint8, device=CPU)
-    split_in = wp.empty(n, dtype=wp.uint8, device=CPU)
-    bad = wp.zeros(1, dtype=wp.int32, device=CPU)
-    _launch(KE.voxel_keys, n, [w_coords, _wp(occ.view(np.uint8), wp.uint8), _wp(split.view(np.uint8), wp.uint8),
-                               wp.int64(res), codes, case_in, split_in, bad])
-    if int(bad.numpy()[0]):
-        raise CodecError(f"grid.coords must lie in [0, {res}), got {int(bad.numpy()[0])} voxel(s) outside")
+    record = wp.empty((n, 16), dtype=wp.uint16, device=CPU)
+    row_histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
+    counters = wp.zeros(3, dtype=wp.int32, device=CPU)
+    _launch(KE.voxel_records, n, [_wp(coords, wp.int64), _wp(occ.view(np.uint8), wp.uint8),
+                                  _wp(split.view(np.uint8), wp.uint8), _wp(verts, wp.float32), wp.int64(res), levels,
+                                  tab["spread"], tab["rows_per_case"], _predicted(levels), codes, record,
+                                  row_histogram, counters])
+    outside, exc, rows = (int(v) for v in counters.numpy())
+    if outside:
+        raise CodecError(f"grid.coords must lie in [0, {res}), got {outside} voxel(s) outside")
     depth = octree_levels(res)
     codes, order = _sort_by_code(codes, n, 3 * depth)
 
+    kept, k, two_bytes = rows - exc, P.digits_per_byte(levels), int(levels > 256)
     case = wp.empty(n, dtype=wp.uint8, device=CPU)
     split8 = wp.empty(n, dtype=wp.uint8, device=CPU)
-    row_start = wp.empty(n, dtype=wp.int32, device=CPU)
     split_bits = wp.zeros((3 * n + 7) // 8, dtype=wp.uint8, device=CPU)
-    totals = wp.zeros(3, dtype=wp.int32, device=CPU)
-    _launch(KE.rows_serial, 1, [n, order, case_in, split_in, tab["rows_per_case"], tab["crossing"], case, split8,
-                                row_start, split_bits, totals])
-    rows, num_bits, stray = (int(v) for v in totals.numpy())
-
-    folded = wp.empty((rows, 3), dtype=wp.uint16, device=CPU)
-    row_context = wp.empty(rows, dtype=wp.int32, device=CPU)
-    histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
-    exc_count = wp.zeros(1, dtype=wp.int32, device=CPU)
-    _launch(KE.quantise_rows, n, [order, w_coords, _wp(verts, wp.float32), case, row_start, tab["rows_per_case"],
-                                  _predicted(levels), levels, folded, row_context, histogram, exc_count])
-    exc = int(exc_count.numpy()[0])
-    exc_streams = _exceptions(row_context, row_start, order, coords, verts) if exc else exception_streams(
-        np.zeros(0, np.int64), np.zeros((0, 3), np.float32))
-    offsets = _residual_stream(folded, row_context, histogram, rows, rows - exc, levels)
-
+    residuals = wp.empty(max(1, 3 * kept * (1 + two_bytes)), dtype=wp.uint8, device=CPU)
+    exception_rows = wp.empty((exc, 3), dtype=wp.int32, device=CPU)
+    masks = wp.empty(n, dtype=wp.uint8, device=CPU)
+    parents = wp.empty(n, dtype=wp.uint64, device=CPU)
+    context = wp.empty(n, dtype=wp.int32, device=CPU)
+    stored = wp.empty(n, dtype=wp.uint8, device=CPU)
+    block_histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
+    totals = wp.zeros(4, dtype=wp.int32, device=CPU)
+    _launch(KE.morton_pass_serial, 1, [n, codes, order, record, tab["rows_per_case"], tab["crossing"], tab["owned"],
+                                       tab["transfer"],
+                                       _exclusive_scan(row_histogram), kept, two_bytes, case, split8, split_bits,
+                                       residuals, exception_rows, masks, parents, context, stored, block_histogram,
+                                       totals])
+    blocks, disagree, num_bits, stray = (int(v) for v in totals.numpy())
+    exc_streams = _exceptions(exception_rows.numpy(), order.numpy(), coords, verts)
+    if k > 1:
+        packed = wp.empty(-(-3 * kept // k), dtype=wp.uint8, device=CPU)
+        if kept:
+            _launch(KE.pack_digits, packed.shape[0], [residuals, 3 * kept, levels, k, packed])
+        offsets = packed.numpy().tobytes()
+    else:
+        offsets = residuals.numpy()[:3 * kept * (1 + two_bytes)].tobytes()
     flags = 0
     if stray:
         flags |= FLAG_ALL_SPLIT_BITS
         split_stream = split8.numpy().tobytes()
     else:
         split_stream = split_bits.numpy()[:(num_bits + 7) // 8].tobytes()
-    occupancy, octree, raw_case = _occupancy_and_octree(codes, case, n, depth)
-    if raw_case:
+    if disagree:
         flags |= FLAG_RAW_OCCUPANCY
         occupancy = case.numpy().tobytes()
+    else:
+        occupancy = wp.empty(n, dtype=wp.uint8, device=CPU)
+        _launch(KE.scatter_bytes_serial, 1, [n, stored, context, _exclusive_scan(block_histogram), occupancy])
+        occupancy = occupancy.numpy().tobytes()
+    octree = _octree(masks.numpy()[:blocks], parents, blocks, depth)
     return [octree, occupancy, split_stream, offsets, *exc_streams], flags, n, rows, exc
 
 
-def _exceptions(row_context: wp.array, row_start: wp.array, order: wp.array, coords: np.ndarray,
-                verts: np.ndarray) -> list[bytes]:
-    """Exception streams from the rows marked -1 in ``row_context``; CodecError on non-finite offsets."""
-    rows = np.flatnonzero(row_context.numpy() < 0)
-    starts = row_start.numpy()
-    voxel = np.searchsorted(starts, rows, side="right") - 1
-    src = order.numpy()[voxel]
-    offsets = (verts[src, rows - starts[voxel]] - coords[src].astype(np.float32)).astype(np.float32)
+def _exceptions(exception_rows: np.ndarray, order: np.ndarray, coords: np.ndarray, verts: np.ndarray) -> list[bytes]:
+    """The two exception streams from (row id, Morton voxel index, group) (E, 3); CodecError on
+    non-finite offsets."""
+    rows, voxel, group = exception_rows.T.astype(np.int64)
+    src = order[voxel]
+    offsets = (verts[src, group] - coords[src].astype(np.float32)).astype(np.float32).reshape(-1, 3)
     if not np.isfinite(offsets).all():
         raise CodecError("grid.verts contains NaN or infinite values")
-    return exception_streams(rows.astype(np.int64), offsets)
+    return exception_streams(rows, offsets)
 
 
-def _residual_stream(folded: wp.array, row_context: wp.array, histogram: wp.array, rows: int, kept: int,
-                     levels: int) -> bytes:
-    k = P.digits_per_byte(levels)
-    two_bytes = int(levels > 256)
-    values = wp.empty(3 * kept * (1 + two_bytes), dtype=wp.uint8, device=CPU)
-    _launch(KE.scatter_residuals_serial, 1, [rows, kept, folded, row_context, _exclusive_scan(histogram), two_bytes,
-                                             values])
-    if k == 1:
-        return values.numpy().tobytes()
-    packed = wp.empty(-(-3 * kept // k), dtype=wp.uint8, device=CPU)
-    _launch(KE.pack_digits, packed.shape[0], [values, 3 * kept, levels, k, packed])
-    return packed.numpy().tobytes()
-
-
-
-def _occupancy_and_octree(codes: wp.array, case: wp.array, n: int, depth: int) -> tuple[bytes, bytes, bool]:
-    """The occupancy stream, the octree stream, and whether neighbours disagree on a shared corner."""
-    tab = _tables()
-    masks = wp.empty(n, dtype=wp.uint8, device=CPU)
-    parents = wp.empty(n, dtype=wp.uint64, device=CPU)
-    context = wp.empty(n, dtype=wp.int32, device=CPU)
-    stored = wp.empty(n, dtype=wp.uint8, device=CPU)
-    histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
-    totals = wp.zeros(2, dtype=wp.int32, device=CPU)
-    _launch(KE.blocks_serial, 1, [n, codes, case, tab["owned"], tab["transfer"], masks, parents, context, stored,
-                                  histogram, totals])
-    blocks, disagree = (int(v) for v in totals.numpy())
-    occupancy = b""
-    if not disagree:
-        out = wp.empty(n, dtype=wp.uint8, device=CPU)
-        _launch(KE.scatter_bytes_serial, 1, [n, stored, context, _exclusive_scan(histogram), out])
-        occupancy = out.numpy().tobytes()
-    per_level = [masks.numpy()[:blocks]]
-    count = blocks
+def _octree(last_level: np.ndarray, parents: wp.array, count: int, depth: int) -> bytes:
+    """The octree stream: the levels above the last one from the block parents (count,), root first."""
+    per_level = [last_level]
+    totals = wp.zeros(1, dtype=wp.int32, device=CPU)
     for _ in range(depth - 1):
-        up_masks = wp.empty(count, dtype=wp.uint8, device=CPU)
+        masks = wp.empty(count, dtype=wp.uint8, device=CPU)
         up = wp.empty(count, dtype=wp.uint64, device=CPU)
-        _launch(KE.octree_level_serial, 1, [count, parents, up_masks, up, totals])
+        _launch(KE.octree_level_serial, 1, [count, parents, masks, up, totals])
         count = int(totals.numpy()[0])
-        per_level.append(up_masks.numpy()[:count])
+        per_level.append(masks.numpy()[:count])
         parents = up
-    return occupancy, np.concatenate(per_level[::-1]).tobytes(), bool(disagree)
+    return np.concatenate(per_level[::-1]).tobytes()
 
 
 def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: int, flags: int, origin,
@@ -203,26 +186,22 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     ``dmc_file._check_counts`` has checked against the header (n >= 1); CodecError on any
     inconsistency, found before a kernel could index past an array."""
     tab = _tables()
-    coords, context = _decode_octree(np.frombuffer(streams[0], dtype=np.uint8), octree_levels(res), n, res)
+    coords, context, block_histogram = _decode_octree(np.frombuffer(streams[0], dtype=np.uint8), octree_levels(res),
+                                                      n, res)
+    exc_rows, exc_offsets = read_exceptions(streams[4], streams[5], rows, exc)
+    w_exc_rows = _wp(exc_rows.astype(np.int32), wp.int32) if exc else wp.zeros(1, dtype=wp.int32, device=CPU)
     case = wp.empty(n, dtype=wp.uint8, device=CPU)
-    if flags & FLAG_RAW_OCCUPANCY:
-        case.numpy()[:] = np.frombuffer(streams[1], dtype=np.uint8)
-    else:
-        histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
-        _launch(KD.histogram_serial, 1, [n, context, histogram])
-        stored = wp.empty(n, dtype=wp.uint8, device=CPU)
-        totals = wp.zeros(1, dtype=wp.int32, device=CPU)
-        _launch(KD.occupancy_serial, 1, [n, _wp(np.frombuffer(streams[1], dtype=np.uint8), wp.uint8), context,
-                                         _exclusive_scan(histogram), tab["owned"], tab["rank"], tab["transfer"],
-                                         stored, case, totals])
-        if int(totals.numpy()[0]):
-            raise CodecError("occupancy bits stored for corners that another voxel of the block owns")
-    row_start = wp.empty(n, dtype=wp.int32, device=CPU)
-    bit_start = wp.empty(n, dtype=wp.int32, device=CPU)
-    totals = wp.zeros(2, dtype=wp.int32, device=CPU)
-    _launch(KD.rows_serial, 1, [n, case, tab["rows_per_case"], tab["crossing"], tab["popcount"], row_start, bit_start,
-                                totals])
-    implied_rows, num_bits = (int(v) for v in totals.numpy())
+    stored = wp.empty(n, dtype=wp.uint8, device=CPU)
+    row_histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
+    totals = wp.zeros(3, dtype=wp.int32, device=CPU)
+    _launch(KD.cases_serial, 1, [n, int(bool(flags & FLAG_RAW_OCCUPANCY)),
+                                 _wp(np.frombuffer(streams[1], dtype=np.uint8), wp.uint8), context,
+                                 _exclusive_scan(block_histogram), tab["owned"], tab["rank"], tab["transfer"],
+                                 tab["rows_per_case"], tab["crossing"], tab["popcount"], w_exc_rows, exc, stored, case,
+                                 row_histogram, totals])
+    foreign, implied_rows, num_bits = (int(v) for v in totals.numpy())
+    if foreign:
+        raise CodecError("occupancy bits stored for corners that another voxel of the block owns")
     if implied_rows != rows:
         raise CodecError(f"corner cases imply {implied_rows} vertex rows, the header says {rows}")
     split_stream = np.frombuffer(streams[2], dtype=np.uint8)
@@ -232,26 +211,18 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     elif len(split_stream) != (num_bits + 7) // 8:
         raise CodecError(f"bit stream has {len(split_stream)} bytes, expected {(num_bits + 7) // 8} for "
                          f"{num_bits} bits")
-    exc_rows, exc_offsets = read_exceptions(streams[4], streams[5], rows, exc)
     kept = rows - exc
-    exception_index = np.full(rows, -1, dtype=np.int32)
-    exception_index[exc_rows] = np.arange(exc, dtype=np.int32)
-    exception_index = _wp(exception_index, wp.int32)
-    histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
-    _launch(KD.kept_contexts, n, [case, row_start, tab["rows_per_case"], exception_index, histogram])
-    position = wp.empty(rows, dtype=wp.int32, device=CPU)
-    _launch(KD.row_positions_serial, 1, [n, case, row_start, tab["rows_per_case"], exception_index,
-                                         _exclusive_scan(histogram), position])
     data = _residual_values(streams[3], 3 * kept, levels)
     occ = np.empty((n, 8), dtype=np.uint8)
     split = np.empty((n, 3), dtype=np.uint8)
     verts = np.empty((n, T.MAX_GROUPS, 3), dtype=np.float32)
     beyond = wp.zeros(1, dtype=wp.int32, device=CPU)
-    _launch(KD.voxels_out, n, [case, coords, row_start, tab["rows_per_case"], position, data, kept, levels,
-                               int(levels > 256), _predicted(levels), _wp(exc_offsets.reshape(exc, 3), wp.float32),
-                               _wp(split_stream, wp.uint8), int(bool(flags & FLAG_ALL_SPLIT_BITS)), bit_start,
-                               tab["crossing"], _wp(occ, wp.uint8), _wp(split, wp.uint8), _wp(verts, wp.float32),
-                               beyond])
+    _launch(KD.voxels_serial, 1, [n, case, coords, tab["rows_per_case"], w_exc_rows, exc,
+                                  _wp(exc_offsets.reshape(exc, 3), wp.float32), _exclusive_scan(row_histogram), data,
+                                  kept, levels, int(levels > 256), _predicted(levels),
+                                  _wp(split_stream if split_stream.size else np.zeros(1, np.uint8), wp.uint8),
+                                  int(bool(flags & FLAG_ALL_SPLIT_BITS)), tab["crossing"], _wp(occ, wp.uint8),
+                                  _wp(split, wp.uint8), _wp(verts, wp.float32), beyond])
     if int(beyond.numpy()[0]):
         raise CodecError(f"offset residual beyond the {levels} levels")
     return DMCGrid(res=int(res), coords=torch.from_numpy(coords.numpy()).to(device),
@@ -285,9 +256,10 @@ def _digit_table(levels: int) -> wp.array:
     return wp.array(np.ascontiguousarray(P._digit_table(levels)[0]), dtype=wp.uint8, device=CPU)
 
 
-def _decode_octree(masks: np.ndarray, depth: int, n: int, res: int) -> tuple[wp.array, wp.array]:
-    """Leaves (N, 3) int64 and block contexts (N,) of the octree stream, level by level; each level's
-    size is checked before it is expanded (``octree.decode_octree``)."""
+def _decode_octree(masks: np.ndarray, depth: int, n: int, res: int) -> tuple[wp.array, wp.array, wp.array]:
+    """Leaves (N, 3) int64, their block contexts (N,) and the contexts' histogram (2048,) from the
+    octree stream, level by level; each level's size is checked before it is expanded
+    (``octree.decode_octree``)."""
     tab = _tables()
     w_masks = _wp(masks, wp.uint8) if masks.size else wp.zeros(1, dtype=wp.uint8, device=CPU)
     xyz = wp.zeros((1, 3), dtype=wp.int32, device=CPU)
@@ -309,7 +281,8 @@ def _decode_octree(masks: np.ndarray, depth: int, n: int, res: int) -> tuple[wp.
         else:
             coords = wp.empty((children, 3), dtype=wp.int64, device=CPU)
             context = wp.empty(children, dtype=wp.int32, device=CPU)
-            _launch(KD.octree_leaves_serial, 1, [w_masks, pos, nodes, xyz, res, coords, context, totals])
+            histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
+            _launch(KD.octree_leaves_serial, 1, [w_masks, pos, nodes, xyz, res, coords, context, histogram, totals])
             outside = int(totals.numpy()[0])
         pos, nodes = pos + nodes, children
     if pos != masks.shape[0]:
@@ -318,4 +291,4 @@ def _decode_octree(masks: np.ndarray, depth: int, n: int, res: int) -> tuple[wp.
         raise CodecError(f"octree describes {nodes} voxels, the header says {n}")
     if outside:
         raise CodecError(f"{outside} voxel coordinate(s) outside the grid of resolution {res}")
-    return coords, context
+    return coords, context, histogram

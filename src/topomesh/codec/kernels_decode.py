@@ -51,9 +51,9 @@ def octree_expand_serial(masks: wp.array(dtype=wp.uint8), start: int, n: int, xy
 @wp.kernel
 def octree_leaves_serial(masks: wp.array(dtype=wp.uint8), start: int, n: int, xyz: wp.array2d(dtype=wp.int32),
                          res: int, coords: wp.array2d(dtype=wp.int64), context: wp.array(dtype=wp.int32),
-                         totals: wp.array(dtype=wp.int32)):
+                         histogram: wp.array(dtype=wp.int32), totals: wp.array(dtype=wp.int32)):
     """One thread: the last level's children as coords (N, 3) int64 and block context (N,)
-    ``8 mask + slot``; totals[0] = leaves with a coordinate >= res."""
+    ``8 mask + slot`` with its histogram (2048,); totals[0] = leaves with a coordinate >= res."""
     c = int(0)
     outside = int(0)
     for i in range(n):
@@ -69,96 +69,56 @@ def octree_leaves_serial(masks: wp.array(dtype=wp.uint8), start: int, n: int, xy
                 coords[c, 1] = wp.int64(y)
                 coords[c, 2] = wp.int64(z)
                 context[c] = 8 * m + s
+                histogram[8 * m + s] = histogram[8 * m + s] + 1
                 c = c + 1
     totals[0] = outside
 
 
 @wp.kernel
-def histogram_serial(n: int, context: wp.array(dtype=wp.int32), histogram: wp.array(dtype=wp.int32)):
-    """One thread: histogram of context (n,) values >= 0 (negative ones skipped)."""
-    for i in range(n):
-        c = context[i]
-        if c >= 0:
-            histogram[c] = histogram[c] + 1
-
-
-@wp.kernel
-def occupancy_serial(n: int, data: wp.array(dtype=wp.uint8), context: wp.array(dtype=wp.int32),
-                     cursor: wp.array(dtype=wp.int32), owned: wp.array(dtype=wp.uint8),
-                     rank: wp.array(dtype=wp.int32), transfer: wp.array3d(dtype=wp.uint8),
-                     stored: wp.array(dtype=wp.uint8), cases: wp.array(dtype=wp.uint8),
-                     totals: wp.array(dtype=wp.int32)):
-    """One thread, voxels in Morton order: each voxel's owned bits from the context-grouped stream
-    (N,) (``cursor`` (2048,) the exclusive scan of the context histogram, consumed), then its whole
-    case (N,) with the shared corners copied from the earlier voxels of its block;
-    totals[0] = voxels with bits stored for corners they do not own."""
+def cases_serial(n: int, raw: int, data: wp.array(dtype=wp.uint8), context: wp.array(dtype=wp.int32),
+                 cursor: wp.array(dtype=wp.int32), owned: wp.array(dtype=wp.uint8), rank: wp.array(dtype=wp.int32),
+                 transfer: wp.array3d(dtype=wp.uint8), rows_per_case: wp.array(dtype=wp.int32),
+                 crossing: wp.array(dtype=wp.int32), popcount: wp.array(dtype=wp.int32),
+                 exception_rows: wp.array(dtype=wp.int32), num_exceptions: int, stored: wp.array(dtype=wp.uint8),
+                 cases: wp.array(dtype=wp.uint8), row_histogram: wp.array(dtype=wp.int32),
+                 totals: wp.array(dtype=wp.int32)):
+    """One thread, voxels in Morton order: the corner cases (N,), either the stream itself (raw) or
+    each voxel's owned bits from the context-grouped stream (N,) (``cursor`` (2048,) the exclusive
+    scan of the block context histogram, consumed) with the shared corners copied from the earlier
+    voxels of its block; then the histogram (1024,) of 4 case + group over the rows that are not
+    exceptions (``exception_rows`` (E,) strictly increasing row ids). totals = (voxels with bits
+    stored for corners they do not own, rows R, crossing split bits)."""
     foreign = int(0)
-    for i in range(n):
-        ctx = context[i]
-        p = cursor[ctx]
-        cursor[ctx] = p + 1
-        s = data[p]
-        stored[i] = s
-        if (s & ~owned[ctx]) != wp.uint8(0):
-            foreign = foreign + 1
-        slot = ctx & 7
-        cv = s
-        for lag in range(1, rank[ctx] + 1):
-            t = i - lag
-            cv = cv | transfer[context[t] & 7, slot, int(stored[t])]
-        cases[i] = cv
-    totals[0] = foreign
-
-
-@wp.kernel
-def rows_serial(n: int, cases: wp.array(dtype=wp.uint8), rows_per_case: wp.array(dtype=wp.int32),
-                crossing: wp.array(dtype=wp.int32), popcount: wp.array(dtype=wp.int32),
-                row_start: wp.array(dtype=wp.int32), bit_start: wp.array(dtype=wp.int32),
-                totals: wp.array(dtype=wp.int32)):
-    """One thread: first row (N,) and first crossing split bit (N,) of each voxel; totals = (R, bits)."""
     r = int(0)
-    b = int(0)
+    bits = int(0)
+    e = int(0)
     for i in range(n):
-        c = int(cases[i])
-        row_start[i] = r
-        bit_start[i] = b
-        r = r + rows_per_case[c]
-        b = b + popcount[crossing[c]]
-    totals[0] = r
-    totals[1] = b
-
-
-@wp.kernel
-def row_positions_serial(n: int, cases: wp.array(dtype=wp.uint8), row_start: wp.array(dtype=wp.int32),
-                         rows_per_case: wp.array(dtype=wp.int32), exception_index: wp.array(dtype=wp.int32),
-                         cursor: wp.array(dtype=wp.int32), position: wp.array(dtype=wp.int32)):
-    """One thread: where each row's residuals sit in the context-grouped stream (R,) (``cursor``
-    (1024,) the exclusive scan of the histogram of 4 case + group over kept rows, consumed), or
-    -1 - e for exception row number e (``exception_index`` (R,): e, or -1 for a kept row)."""
-    for i in range(n):
-        c = int(cases[i])
+        cv = data[i]
+        if raw == 0:
+            ctx = context[i]
+            p = cursor[ctx]
+            cursor[ctx] = p + 1
+            s = data[p]
+            stored[i] = s
+            if (s & ~owned[ctx]) != wp.uint8(0):
+                foreign = foreign + 1
+            slot = ctx & 7
+            cv = s
+            for lag in range(1, rank[ctx] + 1):
+                t = i - lag
+                cv = cv | transfer[context[t] & 7, slot, int(stored[t])]
+        cases[i] = cv
+        c = int(cv)
         for g in range(rows_per_case[c]):
-            r = row_start[i] + g
-            e = exception_index[r]
-            if e >= 0:
-                position[r] = -1 - e
+            if e < num_exceptions and exception_rows[e] == r:
+                e = e + 1
             else:
-                ctx = 4 * c + g
-                p = cursor[ctx]
-                cursor[ctx] = p + 1
-                position[r] = p
-
-
-@wp.kernel
-def kept_contexts(cases: wp.array(dtype=wp.uint8), row_start: wp.array(dtype=wp.int32),
-                  rows_per_case: wp.array(dtype=wp.int32), exception_index: wp.array(dtype=wp.int32),
-                  histogram: wp.array(dtype=wp.int32)):
-    """Per voxel (N threads): histogram (1024,) of 4 case + group over the rows that are not exceptions."""
-    i = wp.tid()
-    c = int(cases[i])
-    for g in range(rows_per_case[c]):
-        if exception_index[row_start[i] + g] < 0:
-            wp.atomic_add(histogram, 4 * c + g, 1)
+                row_histogram[4 * c + g] = row_histogram[4 * c + g] + 1
+            r = r + 1
+        bits = bits + popcount[crossing[c]]
+    totals[0] = foreign
+    totals[1] = r
+    totals[2] = bits
 
 
 @wp.kernel
@@ -175,46 +135,55 @@ def unpack_digits(data: wp.array(dtype=wp.uint8), count: int, k: int, digits: wp
 
 
 @wp.kernel
-def voxels_out(cases: wp.array(dtype=wp.uint8), coords: wp.array2d(dtype=wp.int64),
-               row_start: wp.array(dtype=wp.int32), rows_per_case: wp.array(dtype=wp.int32),
-               position: wp.array(dtype=wp.int32), data: wp.array(dtype=wp.uint8), kept: int, levels: int,
-               two_bytes: int, predicted: wp.array3d(dtype=wp.int32),
-               exception_offsets: wp.array2d(dtype=wp.float32), split_stream: wp.array(dtype=wp.uint8),
-               all_split: int, bit_start: wp.array(dtype=wp.int32), crossing: wp.array(dtype=wp.int32),
-               occ: wp.array2d(dtype=wp.uint8), split: wp.array2d(dtype=wp.uint8),
-               verts: wp.array3d(dtype=wp.float32), beyond: wp.array(dtype=wp.int32)):
-    """Per voxel (N threads): corner occupancy (N, 8) and split bits (N, 3) as 0/1 bytes, and the dual
-    vertices (N, 4, 3) float32, ``coords + (q + 0.5) / levels`` (as ``quantize.dequantise`` rounds it)
-    or the exact exception offset, 0 beyond the voxel's rows. ``data``: the folded residuals of the
-    M kept rows, component-major by stream position (3 M bytes, or with two_bytes a low and a high
-    plane of 3 M each); beyond[0] = 1 if one is >= levels."""
-    i = wp.tid()
-    c = int(cases[i])
-    for b in range(8):
-        occ[i, b] = wp.uint8((c >> b) & 1)
-    if all_split != 0:
-        s = int(split_stream[i])
-        for a in range(3):
-            split[i, a] = wp.uint8((s >> a) & 1)
-    else:
-        m = crossing[c]
-        bit = bit_start[i]
-        for a in range(3):
-            v = int(0)
-            if (m >> a) & 1 != 0:
-                v = (int(split_stream[bit >> 3]) >> (bit & 7)) & 1
-                bit = bit + 1
-            split[i, a] = wp.uint8(v)
-    corner = wp.vec3(float(coords[i, 0]), float(coords[i, 1]), float(coords[i, 2]))
-    count = rows_per_case[c]
+def voxels_serial(n: int, cases: wp.array(dtype=wp.uint8), coords: wp.array2d(dtype=wp.int64),
+                  rows_per_case: wp.array(dtype=wp.int32), exception_rows: wp.array(dtype=wp.int32),
+                  num_exceptions: int, exception_offsets: wp.array2d(dtype=wp.float32),
+                  cursor: wp.array(dtype=wp.int32), data: wp.array(dtype=wp.uint8), kept: int, levels: int,
+                  two_bytes: int, predicted: wp.array3d(dtype=wp.int32), split_stream: wp.array(dtype=wp.uint8),
+                  all_split: int, crossing: wp.array(dtype=wp.int32), occ: wp.array2d(dtype=wp.uint8),
+                  split: wp.array2d(dtype=wp.uint8), verts: wp.array3d(dtype=wp.float32),
+                  beyond: wp.array(dtype=wp.int32)):
+    """One thread, voxels in Morton order: corner occupancy (N, 8) and split bits (N, 3) as 0/1
+    bytes, and the dual vertices (N, 4, 3) float32, ``coords + (q + 0.5) / levels`` (as
+    ``quantize.dequantise`` rounds it) or ``coords`` + the exact exception offset (E, 3), 0 beyond the
+    voxel's rows. ``data``: the kept rows' folded residuals, grouped by row context (``cursor``
+    (1024,) the exclusive scan of ``cases_serial``'s histogram, consumed), component-major (3 M
+    bytes, or with two_bytes a low and a high plane of 3 M each); beyond[0] = 1 if one is >= levels."""
+    r = int(0)
+    e = int(0)
+    bit = int(0)
     step = wp.float64(1.0) / wp.float64(levels)
-    for g in range(4):
-        if g < count:
-            p = position[row_start[i] + g]
-            if p < 0:
+    for i in range(n):
+        c = int(cases[i])
+        for b in range(8):
+            occ[i, b] = wp.uint8((c >> b) & 1)
+        if all_split != 0:
+            sv = int(split_stream[i])
+            for a in range(3):
+                split[i, a] = wp.uint8((sv >> a) & 1)
+        else:
+            m = crossing[c]
+            for a in range(3):
+                v = int(0)
+                if (m >> a) & 1 != 0:
+                    v = (int(split_stream[bit >> 3]) >> (bit & 7)) & 1
+                    bit = bit + 1
+                split[i, a] = wp.uint8(v)
+        corner = wp.vec3(float(coords[i, 0]), float(coords[i, 1]), float(coords[i, 2]))
+        count = rows_per_case[c]
+        for g in range(4):
+            if g >= count:
                 for a in range(3):
-                    verts[i, g, a] = corner[a] + exception_offsets[-1 - p, a]
+                    verts[i, g, a] = 0.0
+            elif e < num_exceptions and exception_rows[e] == r:
+                for a in range(3):
+                    verts[i, g, a] = corner[a] + exception_offsets[e, a]
+                e = e + 1
+                r = r + 1
             else:
+                ctx = 4 * c + g
+                p = cursor[ctx]
+                cursor[ctx] = p + 1
                 for a in range(3):
                     j = a * kept + p
                     z = int(data[j])
@@ -227,8 +196,5 @@ def voxels_out(cases: wp.array(dtype=wp.uint8), coords: wp.array2d(dtype=wp.int6
                         q = q + levels
                     elif q >= levels:
                         q = q - levels
-                    off = wp.float32((wp.float64(q) + wp.float64(0.5)) * step)
-                    verts[i, g, a] = corner[a] + off
-        else:
-            for a in range(3):
-                verts[i, g, a] = 0.0
+                    verts[i, g, a] = corner[a] + wp.float32((wp.float64(q) + wp.float64(0.5)) * step)
+                r = r + 1

@@ -18,89 +18,15 @@ wp.set_module_options({"enable_backward": False})
 
 
 @wp.func
-def spread_bits(v: wp.uint64) -> wp.uint64:
-    """Bit i of a 21-bit integer to bit 3 i (see ``morton._SPREAD``)."""
-    v = v & wp.uint64(0x1FFFFF)
-    v = (v | (v << wp.uint64(32))) & wp.uint64(0x001F00000000FFFF)
-    v = (v | (v << wp.uint64(16))) & wp.uint64(0x001F0000FF0000FF)
-    v = (v | (v << wp.uint64(8))) & wp.uint64(0x100F00F00F00F00F)
-    v = (v | (v << wp.uint64(4))) & wp.uint64(0x10C30C30C30C30C3)
-    v = (v | (v << wp.uint64(2))) & wp.uint64(0x1249249249249249)
-    return v
-
-
-@wp.kernel
-def voxel_keys(coords: wp.array2d(dtype=wp.int64), occ: wp.array2d(dtype=wp.uint8), split: wp.array2d(dtype=wp.uint8),
-               res: wp.int64, codes: wp.array(dtype=wp.uint64), cases: wp.array(dtype=wp.uint8),
-               split8: wp.array(dtype=wp.uint8), out_of_grid: wp.array(dtype=wp.int32)):
-    """Per voxel (N threads): Morton code (N,) uint64, corner case (N,) uint8 (bit c = corner c) and
-    split byte (N,) uint8 (bit a = axis a); counts coordinates outside [0, res) in out_of_grid[0]."""
-    i = wp.tid()
-    x = coords[i, 0]
-    y = coords[i, 1]
-    z = coords[i, 2]
-    if x < wp.int64(0) or y < wp.int64(0) or z < wp.int64(0) or x >= res or y >= res or z >= res:
-        wp.atomic_add(out_of_grid, 0, 1)
-        codes[i] = wp.uint64(0)
-    else:
-        codes[i] = (spread_bits(wp.uint64(x)) << wp.uint64(2)) | (spread_bits(wp.uint64(y)) << wp.uint64(1)) \
-            | spread_bits(wp.uint64(z))
-    c = int(0)
-    for k in range(8):
-        if occ[i, k] != wp.uint8(0):
-            c = c | (1 << k)
-    cases[i] = wp.uint8(c)
-    s = int(0)
-    for a in range(3):
-        if split[i, a] != wp.uint8(0):
-            s = s | (1 << a)
-    split8[i] = wp.uint8(s)
-
-
-@wp.kernel
-def order_check(codes: wp.array(dtype=wp.uint64), counts: wp.array(dtype=wp.int32)):
-    """N - 1 threads: counts[0] += pairs not strictly increasing, counts[1] += equal pairs."""
-    i = wp.tid()
-    a = codes[i]
-    b = codes[i + 1]
-    if b <= a:
-        wp.atomic_add(counts, 0, 1)
-        if b == a:
-            wp.atomic_add(counts, 1, 1)
-
-
-@wp.kernel
-def rows_serial(n: int, order: wp.array(dtype=wp.int32), case_in: wp.array(dtype=wp.uint8),
-                split_in: wp.array(dtype=wp.uint8), rows_per_case: wp.array(dtype=wp.int32),
-                crossing: wp.array(dtype=wp.int32), cases: wp.array(dtype=wp.uint8), split8: wp.array(dtype=wp.uint8),
-                row_start: wp.array(dtype=wp.int32), split_bits: wp.array(dtype=wp.uint8),
-                totals: wp.array(dtype=wp.int32)):
-    """One thread, voxels in Morton order (``order`` (N,) their input index): case and split byte in
-    that order (N,), first stored row of each voxel (N,), the crossing split bits packed 8 a byte
-    (zeroed buffer of at least ceil(3N / 8)); totals = (rows R, crossing bits, voxels with a split
-    bit on a non-crossing edge)."""
-    r = int(0)
-    bit = int(0)
-    stray = int(0)
-    for i in range(n):
-        src = order[i]
-        c = case_in[src]
-        s = int(split_in[src])
-        cases[i] = c
-        split8[i] = wp.uint8(s)
-        row_start[i] = r
-        r = r + rows_per_case[int(c)]
-        m = crossing[int(c)]
-        if (s & ~m) != 0:
-            stray = stray + 1
-        for a in range(3):
-            if (m >> a) & 1 != 0:
-                if (s >> a) & 1 != 0:
-                    split_bits[bit >> 3] = split_bits[bit >> 3] | wp.uint8(1 << (bit & 7))
-                bit = bit + 1
-    totals[0] = r
-    totals[1] = bit
-    totals[2] = stray
+def morton_code(x: wp.int64, y: wp.int64, z: wp.int64, spread: wp.array(dtype=wp.uint64)) -> wp.uint64:
+    """Morton code of (x, y, z) < 2**20 (``morton.morton_encode``), by lookups in ``spread`` (1024,),
+    bit i of a 10-bit integer moved to bit 3 i."""
+    lo = wp.int64(1023)
+    ten = wp.int64(10)
+    sx = spread[int(x & lo)] | (spread[int((x >> ten) & lo)] << wp.uint64(30))
+    sy = spread[int(y & lo)] | (spread[int((y >> ten) & lo)] << wp.uint64(30))
+    sz = spread[int(z & lo)] | (spread[int((z >> ten) & lo)] << wp.uint64(30))
+    return (sx << wp.uint64(2)) | (sy << wp.uint64(1)) | sz
 
 
 @wp.func
@@ -116,63 +42,73 @@ def fold(q: int, pred: int, levels: int, half: int) -> int:
 
 
 @wp.kernel
-def quantise_rows(order: wp.array(dtype=wp.int32), coords: wp.array2d(dtype=wp.int64),
-                  verts: wp.array3d(dtype=wp.float32), cases: wp.array(dtype=wp.uint8),
-                  row_start: wp.array(dtype=wp.int32), rows_per_case: wp.array(dtype=wp.int32),
-                  predicted: wp.array3d(dtype=wp.int32), levels: int, folded: wp.array2d(dtype=wp.uint16),
-                  context: wp.array(dtype=wp.int32), histogram: wp.array(dtype=wp.int32),
-                  exceptions: wp.array(dtype=wp.int32)):
-    """Per voxel (N threads, Morton order): each stored row quantised (``quantize.quantise``) and
-    folded against the case prediction, folded (R, 3) uint16; context (R,) int32 = 4 case + group, or
-    -1 for an exception row (an offset outside [0, 1] or not finite), counted in exceptions[0];
-    histogram (1024,) of the contexts of the other rows."""
+def voxel_records(coords: wp.array2d(dtype=wp.int64), occ: wp.array2d(dtype=wp.uint8),
+                  split: wp.array2d(dtype=wp.uint8), verts: wp.array3d(dtype=wp.float32), res: wp.int64,
+                  levels: int, spread: wp.array(dtype=wp.uint64), rows_per_case: wp.array(dtype=wp.int32),
+                  predicted: wp.array3d(dtype=wp.int32), codes: wp.array(dtype=wp.uint64),
+                  record: wp.array2d(dtype=wp.uint16), histogram: wp.array(dtype=wp.int32),
+                  counters: wp.array(dtype=wp.int32)):
+    """Per voxel (N threads, input order, so every read is sequential): Morton code (N,) uint64 and
+    the record (N, 16) uint16 that the Morton pass gathers in one read: [3 g + k] for each of its
+    ``rows_per_case`` rows g the quantised offsets (``quantize.quantise``) folded against the case
+    prediction; [12] corner case (bit c = corner c) | split byte << 8 (bit a = axis a); [13] bit g
+    set for an exception row (an offset outside [0, 1] or not finite). histogram (1024,): rows by
+    context 4 case + g, exceptions left out; counters = (voxels outside [0, res), exception rows,
+    rows). (CPU atomics are plain adds: warp runs a CPU kernel on one thread.)"""
     i = wp.tid()
-    src = order[i]
-    c = int(cases[i])
+    x = coords[i, 0]
+    y = coords[i, 1]
+    z = coords[i, 2]
+    if x < wp.int64(0) or y < wp.int64(0) or z < wp.int64(0) or x >= res or y >= res or z >= res:
+        wp.atomic_add(counters, 0, 1)
+        x = wp.int64(0)
+        y = wp.int64(0)
+        z = wp.int64(0)
+    codes[i] = morton_code(x, y, z, spread)
+    c = int(0)
+    for k in range(8):
+        if occ[i, k] != wp.uint8(0):
+            c = c | (1 << k)
+    s = int(0)
+    for a in range(3):
+        if split[i, a] != wp.uint8(0):
+            s = s | (1 << a)
+    record[i, 12] = wp.uint16(c | (s << 8))
+    count = rows_per_case[c]
+    wp.atomic_add(counters, 2, count)
     scale = float(levels)
     top = scale - 1.0
     half = (levels + 1) / 2
-    for g in range(rows_per_case[c]):
-        r = row_start[i] + g
+    corner = wp.vec3(float(coords[i, 0]), float(coords[i, 1]), float(coords[i, 2]))
+    exceptions = int(0)
+    for g in range(count):
         bad = False
         qs = wp.vec3i()
         for k in range(3):
-            o = verts[src, g, k] - float(coords[src, k])
-            s = o * scale
-            if not (s >= 0.0 and s <= scale):
+            v = (verts[i, g, k] - corner[k]) * scale
+            if not (v >= 0.0 and v <= scale):
                 bad = True
-            qs[k] = int(wp.min(s, top))
+            qs[k] = int(wp.min(v, top))
         if bad:
-            context[r] = -1
-            wp.atomic_add(exceptions, 0, 1)
-            for k in range(3):
-                folded[r, k] = wp.uint16(0)
+            exceptions = exceptions | (1 << g)
+            wp.atomic_add(counters, 1, 1)
         else:
-            ctx = 4 * c + g
-            context[r] = ctx
-            wp.atomic_add(histogram, ctx, 1)
+            wp.atomic_add(histogram, 4 * c + g, 1)
             for k in range(3):
-                folded[r, k] = wp.uint16(fold(qs[k], predicted[c, g, k], levels, half))
+                record[i, 3 * g + k] = wp.uint16(fold(qs[k], predicted[c, g, k], levels, half))
+    record[i, 13] = wp.uint16(exceptions)
 
 
 @wp.kernel
-def scatter_residuals_serial(num_rows: int, kept: int, folded: wp.array2d(dtype=wp.uint16),
-                             context: wp.array(dtype=wp.int32), cursor: wp.array(dtype=wp.int32),
-                             two_bytes: int, out: wp.array(dtype=wp.uint8)):
-    """One thread: the kept rows' residuals, stable by context (``cursor`` (1024,) the exclusive scan
-    of the histogram, consumed), component-major: value j = k M + position at out[j] (low byte) and,
-    with two_bytes, its high byte at out[3 M + j] (M = kept rows)."""
-    for r in range(num_rows):
-        ctx = context[r]
-        if ctx >= 0:
-            p = cursor[ctx]
-            cursor[ctx] = p + 1
-            for k in range(3):
-                v = int(folded[r, k])
-                j = k * kept + p
-                out[j] = wp.uint8(v & 255)
-                if two_bytes != 0:
-                    out[3 * kept + j] = wp.uint8(v >> 8)
+def order_check(codes: wp.array(dtype=wp.uint64), counts: wp.array(dtype=wp.int32)):
+    """N - 1 threads: counts[0] += pairs not strictly increasing, counts[1] += equal pairs."""
+    i = wp.tid()
+    a = codes[i]
+    b = codes[i + 1]
+    if b <= a:
+        wp.atomic_add(counts, 0, 1)
+        if b == a:
+            wp.atomic_add(counts, 1, 1)
 
 
 @wp.kernel
@@ -191,17 +127,38 @@ def pack_digits(values: wp.array(dtype=wp.uint8), count: int, levels: int, k: in
 
 
 @wp.kernel
-def blocks_serial(n: int, codes: wp.array(dtype=wp.uint64), cases: wp.array(dtype=wp.uint8),
-                  owned: wp.array(dtype=wp.uint8), transfer: wp.array3d(dtype=wp.uint8),
-                  masks: wp.array(dtype=wp.uint8), parents: wp.array(dtype=wp.uint64),
-                  context: wp.array(dtype=wp.int32), stored: wp.array(dtype=wp.uint8),
-                  histogram: wp.array(dtype=wp.int32), totals: wp.array(dtype=wp.int32)):
-    """One thread over the sorted codes (N,): the 2x2x2 blocks (runs of equal ``code >> 3``) give the
-    octree's last level (masks, parents: one per block) and each voxel's block context (N,)
-    ``8 mask + slot`` and owned corner bits (N,) (``occupancy``), with the context histogram (2048,);
-    totals = (blocks, voxels whose corners disagree with an earlier voxel of their block)."""
+def morton_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array(dtype=wp.int32),
+                       record: wp.array2d(dtype=wp.uint16), rows_per_case: wp.array(dtype=wp.int32),
+                       crossing: wp.array(dtype=wp.int32),
+                       owned: wp.array(dtype=wp.uint8), transfer: wp.array3d(dtype=wp.uint8),
+                       row_cursor: wp.array(dtype=wp.int32), kept: int, two_bytes: int,
+                       cases: wp.array(dtype=wp.uint8), split8: wp.array(dtype=wp.uint8),
+                       split_bits: wp.array(dtype=wp.uint8), residuals: wp.array(dtype=wp.uint8),
+                       exception_rows: wp.array2d(dtype=wp.int32), masks: wp.array(dtype=wp.uint8),
+                       parents: wp.array(dtype=wp.uint64), context: wp.array(dtype=wp.int32),
+                       stored: wp.array(dtype=wp.uint8), block_histogram: wp.array(dtype=wp.int32),
+                       totals: wp.array(dtype=wp.int32)):
+    """One thread over the voxels in Morton order (sorted codes (N,), ``order`` (N,) their input
+    index, ``record`` (N, 16) from ``voxel_records``), block by block (runs of equal ``code >> 3``):
+
+    * case and split byte (N,) in Morton order; the crossing split bits packed 8 a byte into
+      split_bits (zeroed, at least ceil(3 N / 8));
+    * each kept row's folded residuals, stably grouped by context (``row_cursor`` (1024,) the
+      exclusive scan of ``voxel_records``' histogram, consumed), component-major: value j = k M + p
+      at residuals[j] (low byte) and, with two_bytes, residuals[3 M + j] (high byte), M = kept;
+    * each exception row as (row id, Morton voxel index, group) in exception_rows (E, 3), row order;
+    * the octree's last level: one child mask and parent code per block (masks, parents), and each
+      voxel's block context ``8 mask + slot`` (N,), owned corner bits (N,) (``occupancy``) and
+      their histogram (2048,);
+
+    totals = (blocks, voxels disagreeing with an earlier voxel of their block on a shared corner,
+    crossing split bits, voxels with a split bit on a non-crossing edge)."""
     nb = int(0)
     disagree = int(0)
+    bit = int(0)
+    stray = int(0)
+    r = int(0)
+    e = int(0)
     i = int(0)
     while i < n:
         parent = codes[i] >> wp.uint64(3)
@@ -216,13 +173,45 @@ def blocks_serial(n: int, codes: wp.array(dtype=wp.uint64), cases: wp.array(dtyp
         parents[nb] = parent
         nb = nb + 1
         for v in range(i, j):
+            src = order[v]
+            packed = int(record[src, 12])
+            c = packed & 255
+            cv = wp.uint8(c)
+            sv = packed >> 8
+            cases[v] = cv
+            split8[v] = wp.uint8(sv)
+            cross = crossing[c]
+            if (sv & ~cross) != 0:
+                stray = stray + 1
+            for a in range(3):
+                if (cross >> a) & 1 != 0:
+                    if (sv >> a) & 1 != 0:
+                        split_bits[bit >> 3] = split_bits[bit >> 3] | wp.uint8(1 << (bit & 7))
+                    bit = bit + 1
+            em = int(record[src, 13])
+            for g in range(rows_per_case[c]):
+                if (em >> g) & 1 != 0:
+                    exception_rows[e, 0] = r
+                    exception_rows[e, 1] = v
+                    exception_rows[e, 2] = g
+                    e = e + 1
+                else:
+                    ctx = 4 * c + g
+                    p = row_cursor[ctx]
+                    row_cursor[ctx] = p + 1
+                    for k in range(3):
+                        value = int(record[src, 3 * g + k])
+                        jj = k * kept + p
+                        residuals[jj] = wp.uint8(value & 255)
+                        if two_bytes != 0:
+                            residuals[3 * kept + jj] = wp.uint8(value >> 8)
+                r = r + 1
             slot = int(codes[v] & wp.uint64(7))
-            ctx = 8 * m + slot
-            cv = cases[v]
-            own = cv & owned[ctx]
-            context[v] = ctx
+            bctx = 8 * m + slot
+            own = cv & owned[bctx]
+            context[v] = bctx
             stored[v] = own
-            histogram[ctx] = histogram[ctx] + 1
+            block_histogram[bctx] = block_histogram[bctx] + 1
             rebuilt = own
             for t in range(i, v):
                 rebuilt = rebuilt | transfer[int(codes[t] & wp.uint64(7)), slot, int(stored[t])]
@@ -231,6 +220,8 @@ def blocks_serial(n: int, codes: wp.array(dtype=wp.uint64), cases: wp.array(dtyp
         i = j
     totals[0] = nb
     totals[1] = disagree
+    totals[2] = bit
+    totals[3] = stray
 
 
 @wp.kernel
