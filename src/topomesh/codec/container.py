@@ -32,6 +32,7 @@ from __future__ import annotations
 import lzma
 import struct
 import zlib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import zstandard
@@ -56,6 +57,15 @@ STREAMS = {
 FLAG_ALL_SPLIT_BITS = 1
 FLAG_RAW_OCCUPANCY = 2
 _ZSTD_MAX_WINDOW = 1 << 27  # 128 MiB: the most any of our frames may ask the decoder to hold
+_PARALLEL_BYTES = 1 << 18  # below this, a thread hand-off costs more than it saves
+_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="dmc-stream")  # the compressors release the GIL
+
+
+def map_streams(fn, items: list, total_bytes: int) -> list:
+    """``[fn(*item) for item in items]``, on two threads when there is enough to share."""
+    if total_bytes < _PARALLEL_BYTES or len(items) < 2:
+        return [fn(*item) for item in items]
+    return list(_POOL.map(lambda item: fn(*item), items))
 
 
 @dataclass(frozen=True)
@@ -127,7 +137,7 @@ def decompress(blob: bytes, raw_size: int, compressor: int, name: str) -> bytes:
 
 
 def write_container(header: Header, raw_streams: list[bytes], level: int | None) -> bytes:
-    stored = [compress(s, header.compressor, level) for s in raw_streams]
+    stored = map_streams(compress, [(s, header.compressor, level) for s in raw_streams], sum(map(len, raw_streams)))
     table = b"".join(ENTRY.pack(len(r), len(s)) for r, s in zip(raw_streams, stored, strict=True))
     size = HEADER.size + len(table) + sum(map(len, stored)) + TRAILER.size
     body = b"".join((header.pack(size), table, *stored))

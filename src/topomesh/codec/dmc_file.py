@@ -154,10 +154,11 @@ def decode(data: bytes, device: torch.device | str = "cpu", *, max_voxels: int =
     header, streams, start = C.read_header(data)
     _check_counts(header, streams, max_voxels)
     view = memoryview(data)
-    raw, pos = [], start
+    jobs, pos = [], start
     for s in streams:
-        raw.append(C.decompress(bytes(view[pos:pos + s.stored_size]), s.raw_size, header.compressor, s.name))
+        jobs.append((bytes(view[pos:pos + s.stored_size]), s.raw_size, header.compressor, s.name))
         pos += s.stored_size
+    raw = C.map_streams(C.decompress, jobs, sum(s.raw_size for s in streams))
     h = header
     if h.layout == C.LAYOUT_PACKED:
         rec = layout_packed.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions)
