@@ -1,11 +1,12 @@
 """Long-running fuzzer for the .dmc decoder: mutated valid files and random bytes must decode or raise
 CodecError; anything else (another exception, a crash) is reported and the input saved.
 
-    python scripts/fuzz_codec.py --seconds 600 [--seed 0] [--out bench/results/fuzz_failures]
+    python scripts/fuzz_codec.py --seconds 600 [--inputs 20000] [--seed 0] [--out bench/results/fuzz_failures]
 
 Mutations: bit flips, byte overwrites, truncation, insertion, chunk overwrites; each applied with the
 checksum left stale (tests the CRC), recomputed (tests the checks behind it) or with the size field
-and CRC both fixed. Prints counts by outcome and the most frequent error reasons.
+and CRC both fixed. Each input is decoded by the warp kernels and by the numpy reference: both must
+give the same verdict (and the same grid). Prints counts by outcome and the most frequent error reasons.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import zlib
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from topomesh.codec import CodecError, decode, encode
 from topomesh.geometry import shapes
@@ -72,9 +74,32 @@ def mutate(data: bytes, rng: np.random.Generator) -> bytes:
     return bytes(b if seal == 0 else reseal(b, fix_size=seal == 2))
 
 
+def same_grid(a, b) -> bool:
+    return (a.res, a.origin, a.voxel_size) == (b.res, b.origin, b.voxel_size) and all(
+        torch.equal(getattr(a, f), getattr(b, f)) for f in ("coords", "corner_occ", "verts", "split_bits"))
+
+
+def check(data: bytes) -> str:
+    """'decoded' or the CodecError's reason; AssertionError when the engines disagree."""
+    verdicts = []
+    for engine in ("warp", "numpy"):
+        try:
+            verdicts.append(decode(data, engine=engine))
+        except CodecError as e:
+            verdicts.append(str(e))
+    fast, ref = verdicts
+    if isinstance(ref, str):
+        assert isinstance(fast, str), f"warp decoded what numpy refuses ({ref})"
+        return ref
+    assert not isinstance(fast, str), f"warp refuses what numpy decodes ({fast})"
+    assert fast.coords.shape[0] == fast.verts.shape[0] and same_grid(fast, ref), "warp and numpy grids differ"
+    return "decoded"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0, help="how long to run (default 60)")
+    ap.add_argument("--inputs", type=int, default=0, help="stop after this many inputs (0: run for --seconds)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="bench/results/fuzz_failures", help="folder for failing inputs")
     args = ap.parse_args(argv)
@@ -83,19 +108,20 @@ def main(argv=None) -> int:
     outcomes: collections.Counter[str] = collections.Counter()
     reasons: collections.Counter[str] = collections.Counter()
     failures = 0
-    t_end = time.monotonic() + args.seconds
-    while time.monotonic() < t_end:
+    t_start = time.monotonic()
+    t_end = t_start + args.seconds
+    while (sum(outcomes.values()) < args.inputs) if args.inputs else (time.monotonic() < t_end):
         if rng.random() < 0.1:
             data = (b"TDMC\x01\x00" if rng.random() < 0.5 else b"") + rng.bytes(int(rng.integers(0, 2000)))
         else:
             data = mutate(seeds[int(rng.integers(len(seeds)))], rng)
         try:
-            grid = decode(data)
-            outcomes["decoded"] += 1
-            assert grid.coords.shape[0] == grid.verts.shape[0]
-        except CodecError as e:
-            outcomes["CodecError"] += 1
-            reasons[re.sub(r"\d+", "N", str(e))[:70]] += 1
+            verdict = check(data)
+            if verdict == "decoded":
+                outcomes["decoded"] += 1
+            else:
+                outcomes["CodecError"] += 1
+                reasons[re.sub(r"\d+", "N", verdict)[:70]] += 1
         except Exception:
             failures += 1
             outcomes["FAILURE"] += 1
@@ -104,8 +130,8 @@ def main(argv=None) -> int:
             path = out / f"failure_{args.seed}_{failures}.dmc"
             path.write_bytes(data)
             print(f"FAILURE (input saved to {path}):\n{traceback.format_exc()}", file=sys.stderr)
-    total = sum(outcomes.values())
-    print(f"{total} inputs in {args.seconds:.0f} s ({total / args.seconds:.0f}/s): {dict(outcomes)}")
+    total, seconds = sum(outcomes.values()), time.monotonic() - t_start
+    print(f"{total} inputs in {seconds:.0f} s ({total / seconds:.0f}/s): {dict(outcomes)}")
     for reason, count in reasons.most_common(12):
         print(f"  {count:>7}  {reason}")
     return 1 if failures else 0

@@ -1,6 +1,7 @@
 """Benchmark of the .dmc codec against Draco (DracoPy), in one run.
 
     python scripts/bench/codec.py [--res 256 512] [--shapes torus] [--meshes spot.obj] [--out bench/results/codec]
+                                  [--cache /tmp/dmc_grids]
 
 For each DMC grid (a band of an analytic shape through FlexiCubes, and real meshes from
 ../shared/meshes remeshed by topomesh.remesh when it is available) it measures, on the grid's mesh
@@ -8,17 +9,22 @@ For each DMC grid (a band of an analytic shape through FlexiCubes, and real mesh
 baseline):
 
 * ours: ``encode`` / ``decode`` at several offset bit depths, packed layout and lossless stage (zstd at
-  level 3, the default, and 19), plus, for each Draco setting, the offset levels that match its max
-  error (``offset_levels = ceil(sqrt(3) / (2 * draco_max_err))``: our Euclidean max error is
-  ``sqrt(3) / (2 * levels)`` voxels);
+  level 3, the default, and at 1 and 19; the lossless stage with the warp kernels, the default
+  engine, and with the numpy reference, ``engine="numpy"``, to show what the kernels gain), plus,
+  for each Draco setting, the offset levels that match its max error (``offset_levels =
+  ceil(sqrt(3) / (2 * draco_max_err))``: our Euclidean max error is ``sqrt(3) / (2 * levels)``
+  voxels);
 * Draco: ``DracoPy.encode(points, faces, quantization_bits=q, compression_level=cl)`` for q in {11, 14},
   cl in {7, 10}, and ``DracoPy.decode``;
 
 with size, reduction ``1 - bytes / raw``, encode + decode time (best of ``--repeat``) and the vertex
 error in voxels (Euclidean; Draco's decoded points are matched to the originals by nearest neighbour,
 since Draco reorders vertices). The summary pairs each Draco setting with our smallest lossless file
-whose max error is no larger, and prints the size and speed ratios. ``decode`` gives a DMCGrid; the
-time to turn it into a mesh (``to_mesh``, DMC connectivity) is reported separately.
+whose max error is no larger, and prints the size and speed ratios, our encode and decode times
+against Draco's, the numpy reference's time for the same file, and the floor that zstd alone sets
+(compressing and decompressing the same raw streams at the same level). ``decode`` gives a DMCGrid;
+the time to turn it into a mesh (``to_mesh``, DMC connectivity) is reported separately. The warp
+kernels are compiled (or loaded from warp's cache) by a warm-up run before any timing.
 Writes ``<out>.csv`` and ``<out>.md``.
 """
 
@@ -34,7 +40,7 @@ import numpy as np
 import torch
 from scipy.spatial import cKDTree
 
-from topomesh.codec import decode, encode
+from topomesh.codec import container, decode, encode
 from topomesh.geometry import shapes
 from topomesh.geometry.dmc_grid import DMCGrid, dmc_grid_from_mesh
 from topomesh.geometry.flexicubes import flexicubes
@@ -63,6 +69,36 @@ def remeshed_grid(path: Path, res: int) -> DMCGrid | None:
     return remesh(verts, faces, res).dmc
 
 
+def cached(make, path: Path | None) -> DMCGrid | None:
+    """``make()``, stored to / loaded from ``path`` (.npz) when given (remeshing at 1024 on a CPU takes minutes)."""
+    if path is not None and path.exists():
+        z = np.load(path)
+        fields = (torch.from_numpy(z[k]) for k in ("coords", "corner_occ", "verts", "split_bits"))
+        return DMCGrid(int(z["res"]), *fields, tuple(float(x) for x in z["origin"]), float(z["voxel_size"]))
+    grid = make()
+    if path is not None and grid is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        np.savez(path, res=grid.res, coords=grid.coords.numpy(), corner_occ=grid.corner_occ.numpy(),
+                 verts=grid.verts.numpy(), split_bits=grid.split_bits.numpy(), origin=np.array(grid.origin),
+                 voxel_size=grid.voxel_size)
+    return grid
+
+
+def zstd_floor(data: bytes, level: int | None, repeat: int) -> float:
+    """Seconds that zstd alone takes to compress and decompress the raw streams of ``data``."""
+    header, streams, pos = container.read_header(data)
+    raw = []
+    for st in streams:
+        raw.append(container.decompress(bytes(data[pos:pos + st.stored_size]), st.raw_size, header.compressor,
+                                        st.name))
+        pos += st.stored_size
+    jobs = [(r, header.compressor, level) for r in raw]
+    comp, stored = best_time(lambda: container.map_streams(container.compress, jobs, sum(map(len, raw))), repeat)
+    back = [(b, len(r), header.compressor, "") for b, r in zip(stored, raw, strict=True)]
+    dec, _ = best_time(lambda: container.map_streams(container.decompress, back, sum(map(len, raw))), repeat)
+    return comp + dec
+
+
 def best_time(fn, repeat: int):
     best, out = float("inf"), None
     for _ in range(repeat):
@@ -77,6 +113,15 @@ def errors(ref: np.ndarray, got: np.ndarray) -> tuple[float, float]:
     return float(d.max()), float(d.mean())
 
 
+CODECS = (  # name, lossless_stage, zstd level, engine
+    ("packed", False, None, "numpy"),
+    ("zstd", True, None, "warp"),
+    ("zstd-numpy", True, None, "numpy"),
+    ("zstd1", True, 1, "warp"),
+    ("zstd19", True, 19, "warp"),
+)
+
+
 def bench_grid(label: str, grid: DMCGrid, repeat: int, bits_list) -> list[dict]:
     import DracoPy
 
@@ -88,9 +133,10 @@ def bench_grid(label: str, grid: DMCGrid, repeat: int, bits_list) -> list[dict]:
     base = dict(dataset=label, res=grid.res, voxels=grid.num_voxels, V=nv, F=nf, raw_bytes=raw)
     rows = []
 
-    def add(codec, config, size, enc, dec, max_err, mean_err, extra=None):
+    def add(codec, config, size, enc, dec, max_err, mean_err, extra=None, floor=None):
         rows.append(dict(base, codec=codec, config=config, bytes=size, reduction=1 - size / raw, enc_s=enc, dec_s=dec,
-                         total_s=enc + dec, max_err_vox=max_err, mean_err_vox=mean_err, to_mesh_s=extra))
+                         total_s=enc + dec, max_err_vox=max_err, mean_err_vox=mean_err, to_mesh_s=extra,
+                         zstd_floor_s=floor))
 
     t_mesh, _ = best_time(grid.to_mesh, 1)
     pts, fcs = verts.astype(np.float32), faces.astype(np.int32)
@@ -106,30 +152,38 @@ def bench_grid(label: str, grid: DMCGrid, repeat: int, bits_list) -> list[dict]:
     for e in sorted(set(draco_err)):
         levels = min(1 << 16, max(2, math.ceil(math.sqrt(3) / (2 * e))))
         configs.append((f"levels={levels}", {"offset_levels": levels}))
-    for name, stage, level in (("packed", False, None), ("zstd", True, None), ("zstd19", True, 19)):
+    for name, stage, level, engine in CODECS:
         for config, kw in configs:
-            enc, data = best_time(lambda kw=kw, s=stage, lv=level: encode(grid, lossless_stage=s, level=lv, **kw),
-                                  repeat)
-            dec, back = best_time(lambda d=data: decode(d), repeat)
+            enc, data = best_time(lambda kw=kw, s=stage, lv=level, e=engine: encode(grid, lossless_stage=s, level=lv,
+                                                                                     engine=e, **kw), repeat)
+            dec, back = best_time(lambda d=data, e=engine: decode(d, engine=e), repeat)
             got = back.to_mesh().verts.double().numpy()  # same vertex order (voxel-key order)
-            add(f"dmc-{name}", config, len(data), enc, dec, *errors(verts, got), t_mesh)
+            floor = zstd_floor(data, level, repeat) if stage else None
+            add(f"dmc-{name}", config, len(data), enc, dec, *errors(verts, got), t_mesh, floor)
     return rows
 
 
 def matched(rows: list[dict]) -> list[dict]:
-    """Each Draco row with our smallest lossless file at no larger max error."""
+    """Each Draco row with our smallest lossless file at no larger max error (warp kernels, zstd at
+    levels 3 and 1, and the packed layout), with the numpy reference's time for the same file."""
     out = []
     for d in (r for r in rows if r["codec"] == "draco"):
-        for codec in ("dmc-zstd", "dmc-zstd19", "dmc-packed"):
+        for codec in ("dmc-zstd", "dmc-zstd1", "dmc-packed"):
             ours = [r for r in rows if r["dataset"] == d["dataset"] and r["res"] == d["res"] and r["codec"] == codec
                     and r["max_err_vox"] <= d["max_err_vox"]]
             if not ours:
                 continue
             o = min(ours, key=lambda r: r["bytes"])
-            out.append(dict(dataset=d["dataset"], res=d["res"], draco=d["config"], draco_bytes=d["bytes"],
-                            draco_max_err=d["max_err_vox"], draco_s=d["total_s"], ours=f"{codec} {o['config']}",
-                            ours_bytes=o["bytes"], ours_max_err=o["max_err_vox"], ours_s=o["total_s"],
-                            size_ratio=d["bytes"] / o["bytes"], speed_ratio=d["total_s"] / o["total_s"]))
+            ref = [r for r in rows if r["dataset"] == d["dataset"] and r["res"] == d["res"]
+                   and r["codec"] == "dmc-zstd-numpy" and r["config"] == o["config"]]
+            out.append(dict(dataset=d["dataset"], res=d["res"], voxels=d["voxels"], draco=d["config"],
+                            draco_bytes=d["bytes"], draco_max_err=d["max_err_vox"], draco_enc_ms=1e3 * d["enc_s"],
+                            draco_dec_ms=1e3 * d["dec_s"], draco_ms=1e3 * d["total_s"], ours=f"{codec} {o['config']}",
+                            ours_bytes=o["bytes"], ours_max_err=o["max_err_vox"], ours_enc_ms=1e3 * o["enc_s"],
+                            ours_dec_ms=1e3 * o["dec_s"], ours_ms=1e3 * o["total_s"],
+                            size_ratio=d["bytes"] / o["bytes"], speed_ratio=d["total_s"] / o["total_s"],
+                            numpy_ms=1e3 * ref[0]["total_s"] if ref and codec == "dmc-zstd" else None,
+                            zstd_floor_ms=1e3 * o["zstd_floor_s"] if o["zstd_floor_s"] is not None else None))
     return out
 
 
@@ -154,16 +208,22 @@ def main(argv=None) -> None:
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "codec"))
     ap.add_argument("--note", default="", help="context for the .md (machine, load)")
+    ap.add_argument("--cache", default=None, help="folder to keep the built grids in (.npz), for reruns")
     args = ap.parse_args(argv)
     torch.set_num_threads(max(1, torch.get_num_threads()))
+    cache = Path(args.cache) if args.cache else None
+    t = time.perf_counter()
+    warm = shape_grid("torus", 16)
+    decode(encode(warm, 4))  # compiles (or loads) the warp kernels before anything is timed
+    print(f"warm-up (warp kernel compile / load): {time.perf_counter() - t:.1f} s", flush=True)
     rows = []
     for res in args.res:
-        jobs = [(f"{s} (band)", lambda s=s, r=res: shape_grid(s, r)) for s in args.shapes]
-        jobs += [(f"{m} (remeshed)", lambda m=m, r=res: remeshed_grid(MESHES / m, r)) for m in args.meshes
-                 if (MESHES / m).exists()]
-        for label, make in jobs:
+        jobs = [(f"{s} (band)", f"{s}_{res}", lambda s=s, r=res: shape_grid(s, r)) for s in args.shapes]
+        jobs += [(f"{m} (remeshed)", f"{Path(m).stem}_{res}", lambda m=m, r=res: remeshed_grid(MESHES / m, r))
+                 for m in args.meshes if (MESHES / m).exists()]
+        for label, key, make in jobs:
             t = time.perf_counter()
-            grid = make()
+            grid = cached(make, cache / f"{key}.npz" if cache else None)
             if grid is None:
                 continue
             print(f"{label} @ {res}: {grid.num_voxels} voxels (built in {time.perf_counter() - t:.1f} s)", flush=True)
@@ -171,8 +231,9 @@ def main(argv=None) -> None:
     cols = ["dataset", "res", "V", "codec", "config", "bytes", "reduction", "total_s", "enc_s", "dec_s", "max_err_vox",
             "mean_err_vox"]
     pairs = matched(rows)
-    pcols = ["dataset", "res", "draco", "draco_bytes", "draco_max_err", "draco_s", "ours", "ours_bytes", "ours_max_err",
-             "ours_s", "size_ratio", "speed_ratio"]
+    pcols = ["dataset", "res", "voxels", "draco", "draco_bytes", "draco_max_err", "draco_enc_ms", "draco_dec_ms",
+             "draco_ms", "ours", "ours_bytes", "ours_max_err", "ours_enc_ms", "ours_dec_ms", "ours_ms", "size_ratio",
+             "speed_ratio", "numpy_ms", "zstd_floor_ms"]
     print(table(rows, cols))
     print("\nMatched error (Draco vs our smallest lossless-stage file with max error <= Draco's):")
     print(table(pairs, pcols))
@@ -182,11 +243,15 @@ def main(argv=None) -> None:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    note = ("Times in seconds on this machine (CPU, numpy; best of repeats); errors in voxels; raw = 12 V + 12 F "
-            "bytes. dec_s decodes to a DMCGrid; to_mesh_s (CSV) is the extra DMC connectivity step to a mesh. "
-            + args.note)
-    out.with_suffix(".md").write_text(f"# DMC codec vs Draco\n\n{note}\n\n{table(rows, cols)}\n\n## Matched error\n\n"
-                                      f"{table(pairs, pcols)}\n")
+    note = ("Times in seconds (first table) or ms (matched error) on this machine's CPU, best of "
+            f"{args.repeat} runs; errors in voxels; raw = 12 V + 12 F bytes. dec_s decodes to a DMCGrid; to_mesh_s "
+            "(CSV) is the extra DMC connectivity step to a mesh. dmc-zstd, dmc-zstd1, dmc-zstd19: the warp kernels "
+            "(compiled before timing by a warm-up run, so compile time is excluded) and zstd at level 3, 1, 19; "
+            "dmc-zstd-numpy: the numpy reference writing the same bytes; numpy_ms in the matched-error table is "
+            "its time for the chosen file; zstd_floor_ms: zstd alone compressing and decompressing the same "
+            "streams (what no layout work can go below). " + args.note)
+    out.with_suffix(".md").write_text(f"# DMC codec vs Draco\n\n{note}\n\n## Matched error\n\n{table(pairs, pcols)}\n\n"
+                                      f"## All runs\n\n{table(rows, cols)}\n")
     print(f"\nwrote {out.with_suffix('.csv')} and {out.with_suffix('.md')}")
 
 
