@@ -61,6 +61,11 @@ _PARALLEL_BYTES = 1 << 18  # below this, a thread hand-off costs more than it sa
 _POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="dmc-stream")  # the compressors release the GIL
 
 
+def thread_pool() -> ThreadPoolExecutor:
+    """The codec's two worker threads (streams compressed side by side, ``fast_morton``'s passes)."""
+    return _POOL
+
+
 def map_streams(fn, items: list, total_bytes: int) -> list:
     """``[fn(*item) for item in items]``, on two threads when there is enough to share."""
     if total_bytes < _PARALLEL_BYTES or len(items) < 2:

@@ -20,7 +20,7 @@ from topomesh.codec import bitpack as P
 from topomesh.codec import kernels_decode as KD
 from topomesh.codec import kernels_encode as KE
 from topomesh.codec import quantize as Q
-from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_RAW_OCCUPANCY
+from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_RAW_OCCUPANCY, thread_pool
 from topomesh.codec.errors import CodecError
 from topomesh.codec.layout_packed import exception_streams, read_exceptions
 from topomesh.codec.occupancy import _tables as occupancy_tables
@@ -43,9 +43,13 @@ def _tables() -> dict[str, wp.array]:
     spread = np.zeros(1024, dtype=np.uint64)
     for bit in range(10):
         spread |= ((np.arange(1024, dtype=np.uint64) >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit)
-    host = {"spread": spread, "rows_per_case": Q.ROWS_PER_CASE.astype(np.int32), "crossing": crossing.astype(np.int32),
+    expand = (((np.arange(256)[:, None] >> np.arange(8)) & 1).astype(np.uint8)).view("<u8").reshape(256)
+    host = {"spread": spread, "expand": expand, "rows_per_case": Q.ROWS_PER_CASE.astype(np.int32),
+            "crossing": crossing.astype(np.int32),
             "popcount": np.array([bin(i).count("1") for i in range(256)], dtype=np.int32),
             "owned": owned, "rank": rank.astype(np.int32), "transfer": np.ascontiguousarray(transfer)}
+    for module in (KE, KD):  # loaded here, once, not by two threads racing at their first launch
+        wp.load_module(module, device=CPU)
     return {k: wp.array(v, device=CPU) for k, v in host.items()}
 
 
@@ -66,6 +70,13 @@ def _exclusive_scan(histogram: wp.array) -> wp.array:
 
 def _launch(kernel, dim: int, inputs: list) -> None:
     wp.launch(kernel, dim=dim, inputs=inputs, device=CPU)
+
+
+def _both(first, second):
+    """Run two independent steps on two threads (a warp CPU launch releases the GIL); their results."""
+    pending = thread_pool().submit(first)
+    out = second()
+    return pending.result(), out
 
 
 def _sort_by_code(codes: wp.array, n: int, key_bits: int) -> tuple[wp.array, wp.array]:
@@ -100,44 +111,44 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     tab = _tables()
     codes = wp.empty(n, dtype=wp.uint64, device=CPU)
     record = wp.empty((n, 16), dtype=wp.uint16, device=CPU)
-    row_histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
-    counters = wp.zeros(3, dtype=wp.int32, device=CPU)
-    _launch(KE.voxel_records, n, [_wp(coords, wp.int64), _wp(occ.view(np.uint8), wp.uint8),
-                                  _wp(split.view(np.uint8), wp.uint8), _wp(verts, wp.float32), wp.int64(res), levels,
-                                  tab["spread"], tab["rows_per_case"], _predicted(levels), codes, record,
-                                  row_histogram, counters])
-    outside, exc, rows = (int(v) for v in counters.numpy())
+    row_histograms = wp.zeros((2, NUM_ROW_CONTEXTS), dtype=wp.int32, device=CPU)
+    counters = wp.zeros((2, 3), dtype=wp.int32, device=CPU)
+    occ_words = np.ascontiguousarray(occ).view("<u8").reshape(n)
+    common = [_wp(coords, wp.int64), _wp(occ_words, wp.uint64), _wp(split.view(np.uint8), wp.uint8),
+              _wp(verts, wp.float32), wp.int64(res), levels, tab["spread"], tab["rows_per_case"], _predicted(levels),
+              codes, record]
+    half = n // 2
+    _both(lambda: _launch(KE.voxel_records, half, [0, *common, row_histograms[0], counters[0]]),
+          lambda: _launch(KE.voxel_records, n - half, [half, *common, row_histograms[1], counters[1]]))
+    outside, exc, rows = (int(v) for v in counters.numpy().sum(axis=0))
     if outside:
         raise CodecError(f"grid.coords must lie in [0, {res}), got {outside} voxel(s) outside")
     depth = octree_levels(res)
     codes, order = _sort_by_code(codes, n, 3 * depth)
 
     kept, k, two_bytes = rows - exc, P.digits_per_byte(levels), int(levels > 256)
+    row_cursor = wp.array(np.cumsum(row_histograms.numpy().sum(axis=0), dtype=np.int32)
+                          - row_histograms.numpy().sum(axis=0), dtype=wp.int32, device=CPU)
     case = wp.empty(n, dtype=wp.uint8, device=CPU)
     split8 = wp.empty(n, dtype=wp.uint8, device=CPU)
     split_bits = wp.zeros((3 * n + 7) // 8, dtype=wp.uint8, device=CPU)
     residuals = wp.empty(max(1, 3 * kept * (1 + two_bytes)), dtype=wp.uint8, device=CPU)
     exception_rows = wp.empty((exc, 3), dtype=wp.int32, device=CPU)
-    masks = wp.empty(n, dtype=wp.uint8, device=CPU)
-    parents = wp.empty(n, dtype=wp.uint64, device=CPU)
-    context = wp.empty(n, dtype=wp.int32, device=CPU)
-    stored = wp.empty(n, dtype=wp.uint8, device=CPU)
-    block_histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
-    totals = wp.zeros(4, dtype=wp.int32, device=CPU)
-    _launch(KE.morton_pass_serial, 1, [n, codes, order, record, tab["rows_per_case"], tab["crossing"], tab["owned"],
-                                       tab["transfer"],
-                                       _exclusive_scan(row_histogram), kept, two_bytes, case, split8, split_bits,
-                                       residuals, exception_rows, masks, parents, context, stored, block_histogram,
-                                       totals])
-    blocks, disagree, num_bits, stray = (int(v) for v in totals.numpy())
-    exc_streams = _exceptions(exception_rows.numpy(), order.numpy(), coords, verts)
-    if k > 1:
+    row_totals = wp.zeros(2, dtype=wp.int32, device=CPU)
+
+    def rows_pass():
+        _launch(KE.rows_pass_serial, 1, [n, order, record, tab["rows_per_case"], tab["crossing"], row_cursor, kept,
+                                         two_bytes, case, split8, split_bits, residuals, exception_rows, row_totals])
+        if k == 1:
+            return residuals.numpy()[:3 * kept * (1 + two_bytes)].tobytes()
         packed = wp.empty(-(-3 * kept // k), dtype=wp.uint8, device=CPU)
         if kept:
             _launch(KE.pack_digits, packed.shape[0], [residuals, 3 * kept, levels, k, packed])
-        offsets = packed.numpy().tobytes()
-    else:
-        offsets = residuals.numpy()[:3 * kept * (1 + two_bytes)].tobytes()
+        return packed.numpy().tobytes()
+
+    offsets, (occupancy, octree, disagree) = _both(rows_pass, lambda: _blocks(codes, order, record, n, depth))
+    num_bits, stray = (int(v) for v in row_totals.numpy())
+    exc_streams = _exceptions(exception_rows.numpy(), order.numpy(), coords, verts)
     flags = 0
     if stray:
         flags |= FLAG_ALL_SPLIT_BITS
@@ -147,11 +158,6 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     if disagree:
         flags |= FLAG_RAW_OCCUPANCY
         occupancy = case.numpy().tobytes()
-    else:
-        occupancy = wp.empty(n, dtype=wp.uint8, device=CPU)
-        _launch(KE.scatter_bytes_serial, 1, [n, stored, context, _exclusive_scan(block_histogram), occupancy])
-        occupancy = occupancy.numpy().tobytes()
-    octree = _octree(masks.numpy()[:blocks], parents, blocks, depth)
     return [octree, occupancy, split_stream, offsets, *exc_streams], flags, n, rows, exc
 
 
@@ -164,6 +170,27 @@ def _exceptions(exception_rows: np.ndarray, order: np.ndarray, coords: np.ndarra
     if not np.isfinite(offsets).all():
         raise CodecError("grid.verts contains NaN or infinite values")
     return exception_streams(rows, offsets)
+
+
+def _blocks(codes: wp.array, order: wp.array, record: wp.array, n: int, depth: int) -> tuple[bytes, bytes, bool]:
+    """The occupancy stream (empty where neighbours disagree on a shared corner: the caller stores the
+    whole cases then), the octree stream, and whether they disagree."""
+    tab = _tables()
+    masks = wp.empty(n, dtype=wp.uint8, device=CPU)
+    parents = wp.empty(n, dtype=wp.uint64, device=CPU)
+    context = wp.empty(n, dtype=wp.int32, device=CPU)
+    stored = wp.empty(n, dtype=wp.uint8, device=CPU)
+    histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
+    totals = wp.zeros(2, dtype=wp.int32, device=CPU)
+    _launch(KE.blocks_pass_serial, 1, [n, codes, order, record, tab["owned"], tab["transfer"], masks, parents, context,
+                                       stored, histogram, totals])
+    blocks, disagree = (int(v) for v in totals.numpy())
+    occupancy = b""
+    if not disagree:
+        out = wp.empty(n, dtype=wp.uint8, device=CPU)
+        _launch(KE.scatter_bytes_serial, 1, [n, stored, context, _exclusive_scan(histogram), out])
+        occupancy = out.numpy().tobytes()
+    return occupancy, _octree(masks.numpy()[:blocks], parents, blocks, depth), bool(disagree)
 
 
 def _octree(last_level: np.ndarray, parents: wp.array, count: int, depth: int) -> bytes:
@@ -221,7 +248,8 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
                                   _wp(exc_offsets.reshape(exc, 3), wp.float32), _exclusive_scan(row_histogram), data,
                                   kept, levels, int(levels > 256), _predicted(levels),
                                   _wp(split_stream if split_stream.size else np.zeros(1, np.uint8), wp.uint8),
-                                  int(bool(flags & FLAG_ALL_SPLIT_BITS)), tab["crossing"], _wp(occ, wp.uint8),
+                                  int(bool(flags & FLAG_ALL_SPLIT_BITS)), tab["crossing"], tab["expand"],
+                                  _wp(occ.view("<u8").reshape(n), wp.uint64),
                                   _wp(split, wp.uint8), _wp(verts, wp.float32), beyond])
     if int(beyond.numpy()[0]):
         raise CodecError(f"offset residual beyond the {levels} levels")

@@ -140,23 +140,24 @@ def voxels_serial(n: int, cases: wp.array(dtype=wp.uint8), coords: wp.array2d(dt
                   num_exceptions: int, exception_offsets: wp.array2d(dtype=wp.float32),
                   cursor: wp.array(dtype=wp.int32), data: wp.array(dtype=wp.uint8), kept: int, levels: int,
                   two_bytes: int, predicted: wp.array3d(dtype=wp.int32), split_stream: wp.array(dtype=wp.uint8),
-                  all_split: int, crossing: wp.array(dtype=wp.int32), occ: wp.array2d(dtype=wp.uint8),
+                  all_split: int, crossing: wp.array(dtype=wp.int32), expand: wp.array(dtype=wp.uint64),
+                  occ: wp.array(dtype=wp.uint64),
                   split: wp.array2d(dtype=wp.uint8), verts: wp.array3d(dtype=wp.float32),
                   beyond: wp.array(dtype=wp.int32)):
-    """One thread, voxels in Morton order: corner occupancy (N, 8) and split bits (N, 3) as 0/1
-    bytes, and the dual vertices (N, 4, 3) float32, ``coords + (q + 0.5) / levels`` (as
-    ``quantize.dequantise`` rounds it) or ``coords`` + the exact exception offset (E, 3), 0 beyond the
-    voxel's rows. ``data``: the kept rows' folded residuals, grouped by row context (``cursor``
-    (1024,) the exclusive scan of ``cases_serial``'s histogram, consumed), component-major (3 M
-    bytes, or with two_bytes a low and a high plane of 3 M each); beyond[0] = 1 if one is >= levels."""
+    """One thread, voxels in Morton order: corner occupancy (N,) as words of 8 bytes 0/1 (``expand``
+    (256,) the word of each case), split bits (N, 3) as 0/1 bytes, and the dual vertices (N, 4, 3)
+    float32, ``coords + (q + 0.5) / levels`` (as ``quantize.dequantise`` rounds it) or ``coords`` +
+    the exact exception offset (E, 3), 0 beyond the voxel's rows. ``data``: the kept rows' folded
+    residuals, grouped by row context (``cursor`` (1024,) the exclusive scan of ``cases_serial``'s
+    histogram, consumed), component-major (3 M bytes, or with two_bytes a low and a high plane of
+    3 M each); beyond[0] = 1 if one is >= levels."""
     r = int(0)
     e = int(0)
     bit = int(0)
     step = wp.float64(1.0) / wp.float64(levels)
     for i in range(n):
         c = int(cases[i])
-        for b in range(8):
-            occ[i, b] = wp.uint8((c >> b) & 1)
+        occ[i] = expand[c]
         if all_split != 0:
             sv = int(split_stream[i])
             for a in range(3):

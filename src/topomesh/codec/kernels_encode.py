@@ -42,20 +42,22 @@ def fold(q: int, pred: int, levels: int, half: int) -> int:
 
 
 @wp.kernel
-def voxel_records(coords: wp.array2d(dtype=wp.int64), occ: wp.array2d(dtype=wp.uint8),
+def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(dtype=wp.uint64),
                   split: wp.array2d(dtype=wp.uint8), verts: wp.array3d(dtype=wp.float32), res: wp.int64,
                   levels: int, spread: wp.array(dtype=wp.uint64), rows_per_case: wp.array(dtype=wp.int32),
                   predicted: wp.array3d(dtype=wp.int32), codes: wp.array(dtype=wp.uint64),
                   record: wp.array2d(dtype=wp.uint16), histogram: wp.array(dtype=wp.int32),
                   counters: wp.array(dtype=wp.int32)):
-    """Per voxel (N threads, input order, so every read is sequential): Morton code (N,) uint64 and
+    """Per voxel (threads for voxels start, start + 1, ..., in input order, so every read is
+    sequential; two launches share the voxels between two threads), corner occupancy as one word a
+    voxel (N,) (its 8 bytes 0/1): Morton code (N,) uint64 and
     the record (N, 16) uint16 that the Morton pass gathers in one read: [3 g + k] for each of its
     ``rows_per_case`` rows g the quantised offsets (``quantize.quantise``) folded against the case
     prediction; [12] corner case (bit c = corner c) | split byte << 8 (bit a = axis a); [13] bit g
     set for an exception row (an offset outside [0, 1] or not finite). histogram (1024,): rows by
     context 4 case + g, exceptions left out; counters = (voxels outside [0, res), exception rows,
-    rows). (CPU atomics are plain adds: warp runs a CPU kernel on one thread.)"""
-    i = wp.tid()
+    rows) of these voxels. (CPU atomics are plain adds: each launch has its own histogram and counters.)"""
+    i = start + wp.tid()
     x = coords[i, 0]
     y = coords[i, 1]
     z = coords[i, 2]
@@ -65,10 +67,8 @@ def voxel_records(coords: wp.array2d(dtype=wp.int64), occ: wp.array2d(dtype=wp.u
         y = wp.int64(0)
         z = wp.int64(0)
     codes[i] = morton_code(x, y, z, spread)
-    c = int(0)
-    for k in range(8):
-        if occ[i, k] != wp.uint8(0):
-            c = c | (1 << k)
+    # the 8 corner bytes (0/1) as one little-endian word: a multiply gathers their low bits into the top byte
+    c = int((occ[i] * wp.uint64(0x0102040810204080)) >> wp.uint64(56))
     s = int(0)
     for a in range(3):
         if split[i, a] != wp.uint8(0):
@@ -127,19 +127,14 @@ def pack_digits(values: wp.array(dtype=wp.uint8), count: int, levels: int, k: in
 
 
 @wp.kernel
-def morton_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array(dtype=wp.int32),
-                       record: wp.array2d(dtype=wp.uint16), rows_per_case: wp.array(dtype=wp.int32),
-                       crossing: wp.array(dtype=wp.int32),
-                       owned: wp.array(dtype=wp.uint8), transfer: wp.array3d(dtype=wp.uint8),
-                       row_cursor: wp.array(dtype=wp.int32), kept: int, two_bytes: int,
-                       cases: wp.array(dtype=wp.uint8), split8: wp.array(dtype=wp.uint8),
-                       split_bits: wp.array(dtype=wp.uint8), residuals: wp.array(dtype=wp.uint8),
-                       exception_rows: wp.array2d(dtype=wp.int32), masks: wp.array(dtype=wp.uint8),
-                       parents: wp.array(dtype=wp.uint64), context: wp.array(dtype=wp.int32),
-                       stored: wp.array(dtype=wp.uint8), block_histogram: wp.array(dtype=wp.int32),
-                       totals: wp.array(dtype=wp.int32)):
-    """One thread over the voxels in Morton order (sorted codes (N,), ``order`` (N,) their input
-    index, ``record`` (N, 16) from ``voxel_records``), block by block (runs of equal ``code >> 3``):
+def rows_pass_serial(n: int, order: wp.array(dtype=wp.int32), record: wp.array2d(dtype=wp.uint16),
+                     rows_per_case: wp.array(dtype=wp.int32), crossing: wp.array(dtype=wp.int32),
+                     row_cursor: wp.array(dtype=wp.int32), kept: int, two_bytes: int,
+                     cases: wp.array(dtype=wp.uint8), split8: wp.array(dtype=wp.uint8),
+                     split_bits: wp.array(dtype=wp.uint8), residuals: wp.array(dtype=wp.uint8),
+                     exception_rows: wp.array2d(dtype=wp.int32), totals: wp.array(dtype=wp.int32)):
+    """One thread over the voxels in Morton order (``order`` (N,) their input index, ``record``
+    (N, 16) from ``voxel_records``):
 
     * case and split byte (N,) in Morton order; the crossing split bits packed 8 a byte into
       split_bits (zeroed, at least ceil(3 N / 8));
@@ -147,18 +142,64 @@ def morton_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array
       exclusive scan of ``voxel_records``' histogram, consumed), component-major: value j = k M + p
       at residuals[j] (low byte) and, with two_bytes, residuals[3 M + j] (high byte), M = kept;
     * each exception row as (row id, Morton voxel index, group) in exception_rows (E, 3), row order;
-    * the octree's last level: one child mask and parent code per block (masks, parents), and each
-      voxel's block context ``8 mask + slot`` (N,), owned corner bits (N,) (``occupancy``) and
-      their histogram (2048,);
 
-    totals = (blocks, voxels disagreeing with an earlier voxel of their block on a shared corner,
-    crossing split bits, voxels with a split bit on a non-crossing edge)."""
-    nb = int(0)
-    disagree = int(0)
+    totals = (crossing split bits, voxels with a split bit on a non-crossing edge)."""
     bit = int(0)
     stray = int(0)
     r = int(0)
     e = int(0)
+    for v in range(n):
+        src = order[v]
+        packed = int(record[src, 12])
+        c = packed & 255
+        sv = packed >> 8
+        cases[v] = wp.uint8(c)
+        split8[v] = wp.uint8(sv)
+        cross = crossing[c]
+        if (sv & ~cross) != 0:
+            stray = stray + 1
+        for a in range(3):
+            if (cross >> a) & 1 != 0:
+                if (sv >> a) & 1 != 0:
+                    split_bits[bit >> 3] = split_bits[bit >> 3] | wp.uint8(1 << (bit & 7))
+                bit = bit + 1
+        em = int(record[src, 13])
+        for g in range(rows_per_case[c]):
+            if (em >> g) & 1 != 0:
+                exception_rows[e, 0] = r
+                exception_rows[e, 1] = v
+                exception_rows[e, 2] = g
+                e = e + 1
+            else:
+                ctx = 4 * c + g
+                p = row_cursor[ctx]
+                row_cursor[ctx] = p + 1
+                for k in range(3):
+                    value = int(record[src, 3 * g + k])
+                    j = k * kept + p
+                    residuals[j] = wp.uint8(value & 255)
+                    if two_bytes != 0:
+                        residuals[3 * kept + j] = wp.uint8(value >> 8)
+            r = r + 1
+    totals[0] = bit
+    totals[1] = stray
+
+
+@wp.kernel
+def blocks_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array(dtype=wp.int32),
+                       record: wp.array2d(dtype=wp.uint16), owned: wp.array(dtype=wp.uint8),
+                       transfer: wp.array3d(dtype=wp.uint8), masks: wp.array(dtype=wp.uint8),
+                       parents: wp.array(dtype=wp.uint64), context: wp.array(dtype=wp.int32),
+                       stored: wp.array(dtype=wp.uint8), block_histogram: wp.array(dtype=wp.int32),
+                       totals: wp.array(dtype=wp.int32)):
+    """One thread over the sorted codes (N,), block by block (runs of equal ``code >> 3``; cases from
+    ``record[order[v], 12]``): the octree's last level, one child mask and parent code per block
+    (masks, parents), and each voxel's block context ``8 mask + slot`` (N,), owned corner bits (N,)
+    (``occupancy``) and their histogram (2048,); totals = (blocks, voxels disagreeing with an earlier
+    voxel of their block on a shared corner). Independent of ``rows_pass_serial``: the two run on
+    two threads."""
+    nb = int(0)
+    disagree = int(0)
     i = int(0)
     while i < n:
         parent = codes[i] >> wp.uint64(3)
@@ -173,39 +214,7 @@ def morton_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array
         parents[nb] = parent
         nb = nb + 1
         for v in range(i, j):
-            src = order[v]
-            packed = int(record[src, 12])
-            c = packed & 255
-            cv = wp.uint8(c)
-            sv = packed >> 8
-            cases[v] = cv
-            split8[v] = wp.uint8(sv)
-            cross = crossing[c]
-            if (sv & ~cross) != 0:
-                stray = stray + 1
-            for a in range(3):
-                if (cross >> a) & 1 != 0:
-                    if (sv >> a) & 1 != 0:
-                        split_bits[bit >> 3] = split_bits[bit >> 3] | wp.uint8(1 << (bit & 7))
-                    bit = bit + 1
-            em = int(record[src, 13])
-            for g in range(rows_per_case[c]):
-                if (em >> g) & 1 != 0:
-                    exception_rows[e, 0] = r
-                    exception_rows[e, 1] = v
-                    exception_rows[e, 2] = g
-                    e = e + 1
-                else:
-                    ctx = 4 * c + g
-                    p = row_cursor[ctx]
-                    row_cursor[ctx] = p + 1
-                    for k in range(3):
-                        value = int(record[src, 3 * g + k])
-                        jj = k * kept + p
-                        residuals[jj] = wp.uint8(value & 255)
-                        if two_bytes != 0:
-                            residuals[3 * kept + jj] = wp.uint8(value >> 8)
-                r = r + 1
+            cv = wp.uint8(int(record[order[v], 12]) & 255)
             slot = int(codes[v] & wp.uint64(7))
             bctx = 8 * m + slot
             own = cv & owned[bctx]
@@ -220,8 +229,6 @@ def morton_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array
         i = j
     totals[0] = nb
     totals[1] = disagree
-    totals[2] = bit
-    totals[3] = stray
 
 
 @wp.kernel
