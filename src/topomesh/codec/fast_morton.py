@@ -220,13 +220,15 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     case = wp.empty(n, dtype=wp.uint8, device=CPU)
     stored = wp.empty(n, dtype=wp.uint8, device=CPU)
     row_histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
-    totals = wp.zeros(3, dtype=wp.int32, device=CPU)
+    mid_histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
+    totals = wp.zeros(6, dtype=wp.int32, device=CPU)
+    mid = n // 2
     _launch(KD.cases_serial, 1, [n, int(bool(flags & FLAG_RAW_OCCUPANCY)),
                                  _wp(np.frombuffer(streams[1], dtype=np.uint8), wp.uint8), context,
                                  _exclusive_scan(block_histogram), tab["owned"], tab["rank"], tab["transfer"],
                                  tab["rows_per_case"], tab["crossing"], tab["popcount"], w_exc_rows, exc, stored, case,
-                                 row_histogram, totals])
-    foreign, implied_rows, num_bits = (int(v) for v in totals.numpy())
+                                 row_histogram, mid, mid_histogram, totals])
+    foreign, implied_rows, num_bits, mid_rows, mid_exc, mid_bits = (int(v) for v in totals.numpy())
     if foreign:
         raise CodecError("occupancy bits stored for corners that another voxel of the block owns")
     if implied_rows != rows:
@@ -244,13 +246,16 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     split = np.empty((n, 3), dtype=np.uint8)
     verts = np.empty((n, T.MAX_GROUPS, 3), dtype=np.float32)
     beyond = wp.zeros(1, dtype=wp.int32, device=CPU)
-    _launch(KD.voxels_serial, 1, [n, case, coords, tab["rows_per_case"], w_exc_rows, exc,
-                                  _wp(exc_offsets.reshape(exc, 3), wp.float32), _exclusive_scan(row_histogram), data,
-                                  kept, levels, int(levels > 256), _predicted(levels),
-                                  _wp(split_stream if split_stream.size else np.zeros(1, np.uint8), wp.uint8),
-                                  int(bool(flags & FLAG_ALL_SPLIT_BITS)), tab["crossing"], tab["expand"],
-                                  _wp(occ.view("<u8").reshape(n), wp.uint64),
-                                  _wp(split, wp.uint8), _wp(verts, wp.float32), beyond])
+    cursor = np.cumsum(row_histogram.numpy(), dtype=np.int32) - row_histogram.numpy()
+    common = [case, coords, tab["rows_per_case"], w_exc_rows, exc, _wp(exc_offsets.reshape(exc, 3), wp.float32)]
+    rest = [data, kept, levels, int(levels > 256), _predicted(levels),
+            _wp(split_stream if split_stream.size else np.zeros(1, np.uint8), wp.uint8),
+            int(bool(flags & FLAG_ALL_SPLIT_BITS)), tab["crossing"], tab["expand"],
+            _wp(occ.view("<u8").reshape(n), wp.uint64), _wp(split, wp.uint8), _wp(verts, wp.float32), beyond]
+    # the two halves on two threads, the second starting from the state cases_serial noted at voxel mid
+    first, second = _wp(cursor, wp.int32), _wp(cursor + mid_histogram.numpy(), wp.int32)  # both consumed
+    _both(lambda: _launch(KD.voxels_serial, 1, [0, mid, 0, 0, 0, *common, first, *rest]),
+          lambda: _launch(KD.voxels_serial, 1, [mid, n, mid_rows, mid_exc, mid_bits, *common, second, *rest]))
     if int(beyond.numpy()[0]):
         raise CodecError(f"offset residual beyond the {levels} levels")
     return DMCGrid(res=int(res), coords=torch.from_numpy(coords.numpy()).to(device),

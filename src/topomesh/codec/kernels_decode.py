@@ -80,19 +80,27 @@ def cases_serial(n: int, raw: int, data: wp.array(dtype=wp.uint8), context: wp.a
                  transfer: wp.array3d(dtype=wp.uint8), rows_per_case: wp.array(dtype=wp.int32),
                  crossing: wp.array(dtype=wp.int32), popcount: wp.array(dtype=wp.int32),
                  exception_rows: wp.array(dtype=wp.int32), num_exceptions: int, stored: wp.array(dtype=wp.uint8),
-                 cases: wp.array(dtype=wp.uint8), row_histogram: wp.array(dtype=wp.int32),
-                 totals: wp.array(dtype=wp.int32)):
+                 cases: wp.array(dtype=wp.uint8), row_histogram: wp.array(dtype=wp.int32), mid: int,
+                 mid_histogram: wp.array(dtype=wp.int32), totals: wp.array(dtype=wp.int32)):
     """One thread, voxels in Morton order: the corner cases (N,), either the stream itself (raw) or
     each voxel's owned bits from the context-grouped stream (N,) (``cursor`` (2048,) the exclusive
     scan of the block context histogram, consumed) with the shared corners copied from the earlier
     voxels of its block; then the histogram (1024,) of 4 case + group over the rows that are not
-    exceptions (``exception_rows`` (E,) strictly increasing row ids). totals = (voxels with bits
-    stored for corners they do not own, rows R, crossing split bits)."""
+    exceptions (``exception_rows`` (E,) strictly increasing row ids), and that histogram as it
+    stands before voxel ``mid`` (where ``voxels_serial``'s second thread starts). totals = (voxels
+    with bits stored for corners they do not own, rows R, crossing split bits, and the rows,
+    exceptions and crossing bits before voxel mid)."""
     foreign = int(0)
     r = int(0)
     bits = int(0)
     e = int(0)
     for i in range(n):
+        if i == mid:
+            for b in range(1024):
+                mid_histogram[b] = row_histogram[b]
+            totals[3] = r
+            totals[4] = e
+            totals[5] = bits
         cv = data[i]
         if raw == 0:
             ctx = context[i]
@@ -135,7 +143,8 @@ def unpack_digits(data: wp.array(dtype=wp.uint8), count: int, k: int, digits: wp
 
 
 @wp.kernel
-def voxels_serial(n: int, cases: wp.array(dtype=wp.uint8), coords: wp.array2d(dtype=wp.int64),
+def voxels_serial(start: int, end: int, r0: int, e0: int, bit0: int, cases: wp.array(dtype=wp.uint8),
+                  coords: wp.array2d(dtype=wp.int64),
                   rows_per_case: wp.array(dtype=wp.int32), exception_rows: wp.array(dtype=wp.int32),
                   num_exceptions: int, exception_offsets: wp.array2d(dtype=wp.float32),
                   cursor: wp.array(dtype=wp.int32), data: wp.array(dtype=wp.uint8), kept: int, levels: int,
@@ -144,18 +153,19 @@ def voxels_serial(n: int, cases: wp.array(dtype=wp.uint8), coords: wp.array2d(dt
                   occ: wp.array(dtype=wp.uint64),
                   split: wp.array2d(dtype=wp.uint8), verts: wp.array3d(dtype=wp.float32),
                   beyond: wp.array(dtype=wp.int32)):
-    """One thread, voxels in Morton order: corner occupancy (N,) as words of 8 bytes 0/1 (``expand``
+    """One thread, voxels start..end - 1 in Morton order (r0, e0, bit0: the rows, exceptions and
+    crossing split bits before voxel start): corner occupancy (N,) as words of 8 bytes 0/1 (``expand``
     (256,) the word of each case), split bits (N, 3) as 0/1 bytes, and the dual vertices (N, 4, 3)
     float32, ``coords + (q + 0.5) / levels`` (as ``quantize.dequantise`` rounds it) or ``coords`` +
     the exact exception offset (E, 3), 0 beyond the voxel's rows. ``data``: the kept rows' folded
     residuals, grouped by row context (``cursor`` (1024,) the exclusive scan of ``cases_serial``'s
     histogram, consumed), component-major (3 M bytes, or with two_bytes a low and a high plane of
     3 M each); beyond[0] = 1 if one is >= levels."""
-    r = int(0)
-    e = int(0)
-    bit = int(0)
+    r = r0
+    e = e0
+    bit = bit0
     step = wp.float64(1.0) / wp.float64(levels)
-    for i in range(n):
+    for i in range(start, end):
         c = int(cases[i])
         occ[i] = expand[c]
         if all_split != 0:
