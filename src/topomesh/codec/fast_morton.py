@@ -80,25 +80,19 @@ def _both(first, second):
 
 
 def _sort_by_code(codes: wp.array, n: int, key_bits: int) -> tuple[wp.array, wp.array]:
-    """Sorted codes (N,) and their input indices (N,) int32 (identity when already sorted)."""
-    counts = wp.zeros(2, dtype=wp.int32, device=CPU)
+    """Codes (N,) in increasing order and their input indices (N,) int32 (identity when already
+    strictly increasing; duplicates are counted by ``blocks_pass_serial``)."""
+    counts = wp.zeros(1, dtype=wp.int32, device=CPU)
     if n > 1:
         _launch(KE.order_check, n - 1, [codes, counts])
-    unsorted, _ = counts.numpy()
-    if not unsorted:
+    if not int(counts.numpy()[0]):
         return codes, wp.array(np.arange(n, dtype=np.int32), device=CPU)
     keys = wp.empty(2 * n, dtype=wp.uint64, device=CPU)
     values = wp.empty(2 * n, dtype=wp.int32, device=CPU)
     wp.copy(keys, codes, count=n)
     values.numpy()[:n] = np.arange(n, dtype=np.int32)
     wp.utils.radix_sort_pairs(keys, values, n, 0, key_bits)
-    codes = keys[:n]
-    counts.zero_()
-    _launch(KE.order_check, n - 1, [codes, counts])
-    duplicates = int(counts.numpy()[1])
-    if duplicates:
-        raise CodecError(f"grid.coords contain {duplicates} duplicate voxel(s)")
-    return codes, values[:n]
+    return keys[:n], values[:n]
 
 
 def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] | None:
@@ -146,7 +140,10 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
             _launch(KE.pack_digits, packed.shape[0], [residuals, 3 * kept, levels, k, packed])
         return packed.numpy().tobytes()
 
-    offsets, (occupancy, octree, disagree) = _both(rows_pass, lambda: _blocks(codes, order, record, n, depth))
+    offsets, (occupancy, octree, disagree, duplicates) = _both(rows_pass,
+                                                               lambda: _blocks(codes, order, record, n, depth))
+    if duplicates:
+        raise CodecError(f"grid.coords contain {duplicates} duplicate voxel(s)")
     num_bits, stray = (int(v) for v in row_totals.numpy())
     exc_streams = _exceptions(exception_rows.numpy(), order.numpy(), coords, verts)
     flags = 0
@@ -172,25 +169,28 @@ def _exceptions(exception_rows: np.ndarray, order: np.ndarray, coords: np.ndarra
     return exception_streams(rows, offsets)
 
 
-def _blocks(codes: wp.array, order: wp.array, record: wp.array, n: int, depth: int) -> tuple[bytes, bytes, bool]:
+def _blocks(codes: wp.array, order: wp.array, record: wp.array, n: int,
+            depth: int) -> tuple[bytes, bytes, bool, int]:
     """The occupancy stream (empty where neighbours disagree on a shared corner: the caller stores the
-    whole cases then), the octree stream, and whether they disagree."""
+    whole cases then), the octree stream, whether they disagree, and the number of duplicate codes."""
     tab = _tables()
     masks = wp.empty(n, dtype=wp.uint8, device=CPU)
     parents = wp.empty(n, dtype=wp.uint64, device=CPU)
     context = wp.empty(n, dtype=wp.int32, device=CPU)
     stored = wp.empty(n, dtype=wp.uint8, device=CPU)
     histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
-    totals = wp.zeros(2, dtype=wp.int32, device=CPU)
+    totals = wp.zeros(3, dtype=wp.int32, device=CPU)
     _launch(KE.blocks_pass_serial, 1, [n, codes, order, record, tab["owned"], tab["transfer"], masks, parents, context,
                                        stored, histogram, totals])
-    blocks, disagree = (int(v) for v in totals.numpy())
+    blocks, disagree, duplicates = (int(v) for v in totals.numpy())
     occupancy = b""
+    if duplicates:
+        return occupancy, b"", bool(disagree), duplicates
     if not disagree:
         out = wp.empty(n, dtype=wp.uint8, device=CPU)
         _launch(KE.scatter_bytes_serial, 1, [n, stored, context, _exclusive_scan(histogram), out])
         occupancy = out.numpy().tobytes()
-    return occupancy, _octree(masks.numpy()[:blocks], parents, blocks, depth), bool(disagree)
+    return occupancy, _octree(masks.numpy()[:blocks], parents, blocks, depth), bool(disagree), 0
 
 
 def _octree(last_level: np.ndarray, parents: wp.array, count: int, depth: int) -> bytes:

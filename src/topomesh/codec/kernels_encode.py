@@ -101,14 +101,10 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
 
 @wp.kernel
 def order_check(codes: wp.array(dtype=wp.uint64), counts: wp.array(dtype=wp.int32)):
-    """N - 1 threads: counts[0] += pairs not strictly increasing, counts[1] += equal pairs."""
+    """N - 1 threads: counts[0] += pairs not strictly increasing."""
     i = wp.tid()
-    a = codes[i]
-    b = codes[i + 1]
-    if b <= a:
+    if codes[i + 1] <= codes[i]:
         wp.atomic_add(counts, 0, 1)
-        if b == a:
-            wp.atomic_add(counts, 1, 1)
 
 
 @wp.kernel
@@ -195,11 +191,12 @@ def blocks_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array
     """One thread over the sorted codes (N,), block by block (runs of equal ``code >> 3``; cases from
     ``record[order[v], 12]``): the octree's last level, one child mask and parent code per block
     (masks, parents), and each voxel's block context ``8 mask + slot`` (N,), owned corner bits (N,)
-    (``occupancy``) and their histogram (2048,); totals = (blocks, voxels disagreeing with an earlier
-    voxel of their block on a shared corner). Independent of ``rows_pass_serial``: the two run on
-    two threads."""
+    (``occupancy``) and their histogram (2048,); totals = (blocks, voxels disagreeing with an
+    earlier voxel of their block on a shared corner, voxels with the code of the one before).
+    Independent of ``rows_pass_serial``: the two run on two threads."""
     nb = int(0)
     disagree = int(0)
+    duplicates = int(0)
     i = int(0)
     while i < n:
         parent = codes[i] >> wp.uint64(3)
@@ -209,6 +206,8 @@ def blocks_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array
             if (codes[j] >> wp.uint64(3)) != parent:
                 break
             m = m | (1 << int(codes[j] & wp.uint64(7)))
+            if j > i and codes[j] == codes[j - 1]:
+                duplicates = duplicates + 1
             j = j + 1
         masks[nb] = wp.uint8(m)
         parents[nb] = parent
@@ -229,6 +228,7 @@ def blocks_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array
         i = j
     totals[0] = nb
     totals[1] = disagree
+    totals[2] = duplicates
 
 
 @wp.kernel
