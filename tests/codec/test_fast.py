@@ -140,3 +140,24 @@ def test_cuda_grid_in_and_out():
     assert back.verts.is_cuda
     assert_same_grid(DMCGrid(back.res, back.coords.cpu(), back.corner_occ.cpu(), back.verts.cpu(),
                              back.split_bits.cpu(), back.origin, back.voxel_size), decode(data, engine="numpy"))
+
+
+def _round_trip_in_child(data: bytes, queue) -> None:
+    queue.put(encode(decode(data), 6) == data)
+
+
+def test_forked_worker_runs_its_own_threads():
+    """A data-loader worker forked after the parent used the codec's threads must not wait on them."""
+    import multiprocessing
+
+    grid = shape_grid("torus")
+    data = encode(grid, 6)
+    assert encode(decode(data), 6) == data  # the parent's pool threads now exist
+    ctx = multiprocessing.get_context("fork")
+    queue = ctx.Queue()
+    child = ctx.Process(target=_round_trip_in_child, args=(data, queue))
+    child.start()
+    child.join(timeout=60)
+    if child.is_alive():
+        child.kill()
+    assert child.exitcode == 0 and queue.get(timeout=1)

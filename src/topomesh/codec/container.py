@@ -30,6 +30,7 @@ stream is never decompressed past its declared size.
 from __future__ import annotations
 
 import lzma
+import os
 import struct
 import zlib
 from concurrent.futures import ThreadPoolExecutor
@@ -58,19 +59,24 @@ FLAG_ALL_SPLIT_BITS = 1
 FLAG_RAW_OCCUPANCY = 2
 _ZSTD_MAX_WINDOW = 1 << 27  # 128 MiB: the most any of our frames may ask the decoder to hold
 _PARALLEL_BYTES = 1 << 18  # below this, a thread hand-off costs more than it saves
-_POOL = ThreadPoolExecutor(max_workers=2, thread_name_prefix="dmc-stream")  # the compressors release the GIL
+_POOL: tuple[int, ThreadPoolExecutor] | None = None
 
 
 def thread_pool() -> ThreadPoolExecutor:
-    """The codec's two worker threads (streams compressed side by side, ``fast_morton``'s passes)."""
-    return _POOL
+    """The codec's two worker threads (streams compressed side by side, ``fast_morton``'s passes: zstd
+    and warp's CPU launches release the GIL), one pool per process: a forked data-loader worker
+    does not inherit its parent's threads, so it starts its own."""
+    global _POOL
+    if _POOL is None or _POOL[0] != os.getpid():
+        _POOL = (os.getpid(), ThreadPoolExecutor(max_workers=2, thread_name_prefix="dmc-codec"))
+    return _POOL[1]
 
 
 def map_streams(fn, items: list, total_bytes: int) -> list:
     """``[fn(*item) for item in items]``, on two threads when there is enough to share."""
     if total_bytes < _PARALLEL_BYTES or len(items) < 2:
         return [fn(*item) for item in items]
-    return list(_POOL.map(lambda item: fn(*item), items))
+    return list(thread_pool().map(lambda item: fn(*item), items))
 
 
 @dataclass(frozen=True)
