@@ -38,14 +38,13 @@ class SparseConv3d(nn.Module):
     def forward(self, x: SparseVoxelTensor) -> SparseVoxelTensor:
         if x.channels != self.in_channels:
             raise ValueError(f"expected {self.in_channels} input channels, got {x.channels}")
-        nbr = x.neighbour_index(self.kernel_size)  # (N, K^3), -1 where absent
-        # a zero row at the end stands in for absent neighbours
-        padded = torch.cat((x.feats, x.feats.new_zeros((1, x.channels))))
-        idx = torch.where(nbr >= 0, nbr, torch.full_like(nbr, x.num_voxels))
         out = x.feats.new_zeros((x.num_voxels, self.out_channels))
-        # one matmul per offset keeps memory at O(N C) instead of an (N, K^3, C) gather
-        for k in range(idx.shape[1]):
-            out = out + padded[idx[:, k]] @ self.weight[k]
+        # one matmul per offset over the pairs that exist keeps memory at O(N C) instead of an
+        # (N, K^3, C) gather; index_select / index_add have atomic (fast) backward passes on CUDA,
+        # unlike advanced indexing's sort-based one
+        for k, (dst, src) in enumerate(x.neighbour_pairs(self.kernel_size)):
+            if dst.numel():
+                out = out.index_add(0, dst, x.feats.index_select(0, src) @ self.weight[k])
         if self.bias is not None:
             out = out + self.bias
         return x.replace(out)

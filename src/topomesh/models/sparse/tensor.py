@@ -138,6 +138,19 @@ class SparseVoxelTensor:
             self._cache[key] = self.lookup(self.coords[:, None, :] + off4[None])  # (N, K^3)
         return self._cache[key]
 
+    def neighbour_pairs(self, kernel_size: int = 3) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """For each kernel offset k, ``(dst, src)``: (M_k,) rows whose neighbour at offset k exists and
+        (M_k,) that neighbour's row (only the pairs that exist: a gather/scatter over them has no
+        padding row whose gradient every absent neighbour would pile onto)."""
+        key = ("pairs", kernel_size)
+        if key not in self._cache:
+            valid = self.neighbour_index(kernel_size) >= 0  # (N, K^3)
+            kr = valid.t().nonzero()  # (M, 2) (offset, row), grouped by offset
+            src = self.neighbour_index(kernel_size)[kr[:, 1], kr[:, 0]]
+            sizes = valid.sum(dim=0).tolist()  # one sync per voxel set, cached with the lookup
+            self._cache[key] = list(zip(kr[:, 1].split(sizes), src.split(sizes), strict=True))
+        return self._cache[key]
+
     def batch_counts(self) -> torch.Tensor:
         """(B,) number of voxels of each grid."""
         return torch.bincount(self.batch, minlength=self.batch_size)
