@@ -4,6 +4,9 @@
     grid2 = decode(data)                        # CodecError on any invalid input
     info(data)                                  # header, counts and stream sizes
 
+The lossless stage runs as compiled warp kernels (``fast_morton``); ``engine="numpy"`` runs the
+numpy reference, which writes the same bytes and reads back the same grid.
+
 See ``dmc_file`` for what is kept exactly and ``container`` for the byte layout.
 """
 

@@ -1,5 +1,12 @@
 """The Morton layout (``layout_morton``) written and read by compiled warp kernels: byte for byte the
-same streams, and the same grid back, as the numpy reference, 10-40x faster.
+same streams, and the same grid back, as the numpy reference (``engine="numpy"``), in a handful of
+passes over the voxels instead of dozens of numpy ones (3-6x faster on large grids).
+
+Encoding: one pass in input order (Morton code, case, split byte, quantised and folded offsets per
+voxel, sequential reads of the grid), warp's radix sort of the codes, then two passes in Morton order
+side by side on two threads (residual and split streams; blocks: occupancy and the octree's last
+level). Decoding: the octree level by level, one pass for the corner cases (and the row histogram),
+one for the outputs, in two halves on two threads.
 
 The kernels run on the CPU (the streams are host bytes; a grid on another device is copied over,
 and a decoded one copied to ``device``). Warp compiles them on first use (seconds, once per machine:
