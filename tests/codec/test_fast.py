@@ -161,3 +161,18 @@ def test_forked_worker_runs_its_own_threads():
     if child.is_alive():
         child.kill()
     assert child.exitcode == 0 and queue.get(timeout=1)
+
+
+def test_grids_beyond_the_kernels_limit_take_the_numpy_path(monkeypatch):
+    from topomesh.codec import fast_morton
+
+    grid = shape_grid("torus", res=12)
+    data = encode(grid, 7)
+    monkeypatch.setattr(fast_morton, "MAX_VOXELS", grid.num_voxels - 1)
+
+    def no_kernels(*args):
+        raise AssertionError("a kernel was launched")
+
+    monkeypatch.setattr(fast_morton, "_launch", no_kernels)
+    assert encode(grid, 7) == data
+    assert_same_grid(decode(data), decode(data, engine="numpy"))

@@ -162,7 +162,7 @@ def decode(data: bytes, device: torch.device | str = "cpu", *, max_voxels: int =
     h = header
     if h.layout == C.LAYOUT_PACKED:
         rec = layout_packed.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions)
-    elif engine == "warp" and h.num_voxels:
+    elif engine == "warp" and 0 < h.num_voxels <= fast_morton.MAX_VOXELS:
         return fast_morton.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags, h.origin,
                                 h.voxel_size, device)
     else:

@@ -10,9 +10,9 @@ one for the outputs, in two halves on two threads.
 
 The kernels run on the CPU (the streams are host bytes; a grid on another device is copied over,
 and a decoded one copied to ``device``). Warp compiles them on first use (seconds, once per machine:
-the binaries are cached). ``write`` handles float32 vertices and grids with voxels; it returns None
-for the rest (float64 vertices, whose offsets the reference computes in float64; empty grids), which
-then take the numpy path.
+the binaries are cached). ``write`` handles float32 vertices and grids of 1 to ``MAX_VOXELS`` voxels; it
+returns None for the rest (float64 vertices, whose offsets the reference computes in float64; empty
+or huge grids), which then take the numpy path, as ``dmc_file.decode`` does for their files.
 """
 
 from __future__ import annotations
@@ -38,6 +38,7 @@ from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.utils.warp_setup import init_warp
 
 CPU = "cpu"
+MAX_VOXELS = 1 << 26  # kernel indices are int32: 6 R <= 24 N values of the offsets stream must stay below 2**31
 NUM_ROW_CONTEXTS = 4 * 256  # 4 case + group
 NUM_BLOCK_CONTEXTS = 8 * 256  # 8 block mask + slot
 
@@ -107,7 +108,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     flags, N, R and E; None where the numpy path must do it (see the module docstring)."""
     coords, occ, verts, split = grid_arrays(grid)
     n, res = coords.shape[0], int(grid.res)
-    if n == 0 or verts.dtype != np.float32 or n >= 1 << 29:
+    if not 0 < n <= MAX_VOXELS or verts.dtype != np.float32:
         return None
     tab = _tables()
     codes = wp.empty(n, dtype=wp.uint64, device=CPU)
