@@ -243,7 +243,7 @@ def main(argv=None) -> None:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
-    note = ("Times in seconds (first table) or ms (matched error) on this machine's CPU, best of "
+    note = ("Times in ms (matched error) or seconds (all runs) on this machine's CPU, best of "
             f"{args.repeat} runs; errors in voxels; raw = 12 V + 12 F bytes. dec_s decodes to a DMCGrid; to_mesh_s "
             "(CSV) is the extra DMC connectivity step to a mesh. dmc-zstd, dmc-zstd1, dmc-zstd19: the warp kernels "
             "(compiled before timing by a warm-up run, so compile time is excluded) and zstd at level 3, 1, 19; "
