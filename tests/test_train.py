@@ -12,6 +12,7 @@ from pathlib import Path
 
 import lightning as L
 import pytest
+import torch
 
 from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_dir is a fixture)
 from topomesh.cli.eval import run_eval
@@ -59,6 +60,23 @@ def test_smoke_training_makes_the_loss_fall_and_writes_artifacts(smoke_run):
     report = run / "test" / "report" / "report.md"
     assert report.is_file() and "renders/" in report.read_text()
     assert json.loads((run / "metrics.json").read_text())["test/cd"] == pytest.approx(metrics["test/cd"])
+
+
+def test_exported_test_meshes_are_in_the_input_coordinates(smoke_run, cache_dir):  # noqa: F811
+    import trimesh
+
+    from topomesh import codec
+
+    run, _, _ = smoke_run
+    (gt_obj,) = sorted((run / "test" / "gt").glob("*.obj"))
+    (dmc,) = sorted((cache_dir / "prepared").glob(f"procedural-s0-n1-r16-*/items/{gt_obj.stem}.dmc"))
+    world = codec.decode(dmc.read_bytes()).to_mesh(world=True)  # the remeshed GT in the input's frame
+    bounds = torch.stack((world.verts.min(0).values, world.verts.max(0).values)).numpy()
+    gt = trimesh.load(gt_obj, process=False)
+    assert abs(gt.bounds - bounds).max() < 1e-5, (gt.bounds, bounds)  # not grid units (0..16)
+    pred = trimesh.load(run / "test" / "pred" / gt_obj.name, process=False)
+    # the same frame (a 30-step model is coarse; grid units would be off by ~10 voxels)
+    assert abs(pred.bounds - bounds).max() < 4 * codec.decode(dmc.read_bytes()).voxel_size
 
 
 def test_test_from_saved_checkpoint_returns_the_metrics(smoke_run, tmp_path, cache_dir):  # noqa: F811

@@ -126,7 +126,10 @@ class TopoVAE(L.LightningModule):
             gm = gt.to_mesh()
             pred = (shape.mesh.verts.detach(), shape.mesh.faces)
             metric.update(pred[0], pred[1], gm.verts, gm.faces)
-            pairs.append((item, (gm.verts, gm.faces), pred))
+            # exports in the input mesh's coordinates (a similarity of grid units: the metrics, which
+            # normalise by the GT's bounding box, are the same in either frame)
+            o = torch.tensor(gt.origin, dtype=pred[0].dtype, device=pred[0].device)
+            pairs.append((item, (o + gm.verts * gt.voxel_size, gm.faces), (o + pred[0] * gt.voxel_size, pred[1])))
         return pairs
 
     def _log_metrics(self, stage: str, metric: MeshMetrics) -> dict[str, float]:
