@@ -176,3 +176,24 @@ def test_grids_beyond_the_kernels_limit_take_the_numpy_path(monkeypatch):
     monkeypatch.setattr(fast_morton, "_launch", no_kernels)
     assert encode(grid, 7) == data
     assert_same_grid(decode(data), decode(data, engine="numpy"))
+
+
+def test_auto_engine_uses_numpy_where_warp_cannot_run_cpu_kernels(monkeypatch):
+    """A CUDA-only warp install (no CPU compiler) must still read and write .dmc files."""
+    from topomesh.codec import fast_morton
+    from topomesh.utils import warp_setup
+
+    grid = shape_grid("torus", res=16)
+    want = encode(grid, engine="numpy")
+    monkeypatch.setattr(warp_setup, "warp_cpu_available", lambda: False)
+
+    def no_kernels(*args, **kwargs):
+        raise AssertionError("the warp path ran without a CPU backend")
+
+    monkeypatch.setattr(fast_morton, "write", no_kernels)
+    monkeypatch.setattr(fast_morton, "read", no_kernels)
+    assert encode(grid) == want
+    back = decode(want)
+    assert torch.equal(back.coords, decode(want, engine="numpy").coords)
+    with pytest.raises(CodecError, match="engine must be one of"):
+        encode(grid, engine="fast")

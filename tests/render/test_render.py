@@ -102,3 +102,20 @@ def test_cpu_and_device_renders_agree(device):
     b = render_mesh(v.to(device), f.to(device), width=32, height=32)
     assert torch.equal(a.hit, b.hit.cpu())
     assert torch.allclose(a.depth[a.hit], b.depth.cpu()[a.hit], atol=1e-4)
+
+
+def test_cpu_tensors_without_warp_cpu_backend(monkeypatch):
+    """A CUDA-only warp install: CPU tensors are cast on the GPU (answers on the CPU), or a clear error."""
+    from topomesh.render import raycast
+
+    v, f = _sphere()
+    o = torch.tensor([[0.0, 0.0, 2.0]]).repeat(4, 1)
+    d = torch.tensor([[0.0, 0.0, -1.0]]).repeat(4, 1)
+    monkeypatch.setattr(raycast, "warp_cpu_available", lambda: False)
+    if not torch.cuda.is_available():
+        with pytest.raises(RuntimeError, match="cannot run CPU kernels"):
+            cast_rays(v, f, o, d)
+        return
+    hits = cast_rays(v, f, o, d)
+    assert hits.hit.all() and hits.t.device.type == "cpu"
+    assert torch.allclose(hits.t, torch.full((4,), 2.0 - R), atol=2e-2)

@@ -69,16 +69,22 @@ def _stage(lossless_stage) -> tuple[int, int]:
     raise CodecError(f"lossless_stage must be True, False or one of {sorted(C.COMPRESSORS)}, got {lossless_stage!r}")
 
 
-ENGINES = ("warp", "numpy")
+ENGINES = ("auto", "warp", "numpy")
 
 
-def _check_engine(engine: str) -> None:
+def _check_engine(engine: str) -> str:
+    """The engine to run: ``auto`` is ``warp`` where warp can run CPU kernels, else ``numpy`` (same bytes)."""
     if engine not in ENGINES:
         raise CodecError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "auto":
+        from topomesh.utils.warp_setup import warp_cpu_available
+
+        return "warp" if warp_cpu_available() else "numpy"
+    return engine
 
 
 def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = True, *,
-           offset_levels: int | None = None, level: int | None = None, engine: str = "warp") -> bytes:
+           offset_levels: int | None = None, level: int | None = None, engine: str = "auto") -> bytes:
     """Serialise a DMCGrid (any device) into ``.dmc`` bytes.
 
     Args:
@@ -90,9 +96,10 @@ def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = Tr
             (a step of 1/levels voxel, to match an error budget between two bit depths).
         level: compressor level (zstd default 3, up to 22; zlib/lzma default 6).
         engine: "warp" (compiled kernels for the Morton layout, ``fast_morton``; the numpy path where
-            they do not apply) or "numpy" (the reference implementation); both write the same bytes.
+            they do not apply), "numpy" (the reference implementation; both write the same bytes) or
+            "auto" (warp where its CPU backend is installed, else numpy).
     """
-    _check_engine(engine)
+    engine = _check_engine(engine)
     if offset_levels is None:
         if not isinstance(offset_bits, int | np.integer) or not 1 <= offset_bits <= MAX_OFFSET_BITS:
             raise CodecError(f"offset_bits must be an integer in [1, {MAX_OFFSET_BITS}], got {offset_bits!r}")
@@ -145,12 +152,12 @@ def _check_counts(h: C.Header, streams: list[C.Stream], max_voxels: int) -> None
 
 
 def decode(data: bytes, device: torch.device | str = "cpu", *, max_voxels: int = DEFAULT_MAX_VOXELS,
-           engine: str = "warp") -> DMCGrid:
+           engine: str = "auto") -> DMCGrid:
     """Parse ``.dmc`` bytes back into a DMCGrid on ``device``; CodecError on any invalid input.
 
     ``max_voxels`` bounds what a (valid-looking) file may make the decoder allocate; ``engine`` as
     in ``encode`` (both give the same grid)."""
-    _check_engine(engine)
+    engine = _check_engine(engine)
     header, streams, start = C.read_header(data)
     _check_counts(header, streams, max_voxels)
     view = memoryview(data)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import torch
 import warp as wp
 
-from topomesh.utils.warp_setup import init_warp
+from topomesh.utils.warp_setup import init_warp, warp_cpu_available
 
 
 @wp.kernel
@@ -74,6 +74,14 @@ def cast_rays(verts: torch.Tensor, faces: torch.Tensor, origins: torch.Tensor, d
                        torch.full((n,), -1, dtype=torch.long, device=dev), torch.zeros(n, 2, device=dev),
                        torch.zeros(n, 3, device=dev))
     init_warp()  # idempotent; warp needs it before from_torch
+    if dev.type == "cpu" and not warp_cpu_available():
+        # a CUDA-only warp install cannot compile CPU kernels: cast on the GPU, answer on the CPU
+        if not torch.cuda.is_available():
+            raise RuntimeError("warp cannot run CPU kernels here (its CPU compiler is not installed) and no CUDA "
+                               "device is available: reinstall warp-lang to render on the CPU")
+        g = torch.device("cuda")
+        hits = cast_rays(verts.to(g), faces.to(g), origins.to(g), dirs.to(g), max_t)
+        return RayHits(*(t.cpu() for t in (hits.hit, hits.t, hits.face_ids, hits.bary, hits.normals)))
     wdev = str(dev)
     clean = torch.nan_to_num(verts.detach().to(torch.float32), nan=0.0, posinf=0.0, neginf=0.0)  # unused now
     pts = wp.from_torch(clean.contiguous(), dtype=wp.vec3)

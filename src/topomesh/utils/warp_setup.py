@@ -14,3 +14,10 @@ def init_warp() -> None:
     wp.config.quiet = quiet
     wp.config.log_level = wp.LOG_WARNING if quiet else wp.LOG_INFO
     wp.init()
+
+
+def warp_cpu_available() -> bool:
+    """Whether warp can compile and run kernels on the CPU (its LLVM/Clang library is installed; a
+    stripped install, e.g. a CUDA-only bundle, lacks it)."""
+    init_warp()
+    return bool(wp.is_cpu_available())
