@@ -108,6 +108,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     a = ap.parse_args(argv)
     dev = torch.device(a.device)
+    torch.manual_seed(0)  # the same random decoder weights, so the same mesh, in every run
     decoder, channels = build_decoder(a.override)
     decoder = decoder.to(dev).eval()
     rows = [bench_res(decoder, channels, r, a, dev)
