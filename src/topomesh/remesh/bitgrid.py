@@ -142,6 +142,24 @@ def seed_boundary_kernel(free: wp.array(dtype=wp.uint32), reach: wp.array(dtype=
         reach[i] = f & m
 
 
+@wp.func
+def _sweep_line(free: wp.array(dtype=wp.uint32), reach: wp.array(dtype=wp.uint32), base: int, stride: int,
+                start: int, step: int, r: int) -> int:
+    """Carry reach along one line of r words (word k at base + k * stride) from ``start`` in direction
+    ``step`` (+1 or -1) through free words; 1 if a word changed."""
+    dirty = int(0)
+    prev = reach[base + start * stride]
+    for k in range(1, r):
+        j = base + (start + step * k) * stride
+        old = reach[j]
+        cur = old | (prev & free[j])
+        if cur != old:
+            reach[j] = cur
+            dirty = 1
+        prev = cur
+    return dirty
+
+
 @wp.kernel
 def sweep_xy_kernel(free: wp.array(dtype=wp.uint32), reach: wp.array(dtype=wp.uint32), r: int, w: int, axis: int,
                     changed: wp.array(dtype=wp.int32)):
@@ -155,25 +173,8 @@ def sweep_xy_kernel(free: wp.array(dtype=wp.uint32), reach: wp.array(dtype=wp.ui
     if axis == 1:  # along y: c = x
         stride = w
         base = c * r * w + wi
-    dirty = int(0)
-    prev = reach[base]
-    for k in range(1, r):
-        j = base + k * stride
-        old = reach[j]
-        cur = old | (prev & free[j])
-        if cur != old:
-            reach[j] = cur
-            dirty = 1
-        prev = cur
-    prev = reach[base + (r - 1) * stride]
-    for kk in range(1, r):
-        j = base + (r - 1 - kk) * stride
-        old = reach[j]
-        cur = old | (prev & free[j])
-        if cur != old:
-            reach[j] = cur
-            dirty = 1
-        prev = cur
+    dirty = _sweep_line(free, reach, base, stride, 0, 1, r)
+    dirty = dirty | _sweep_line(free, reach, base, stride, r - 1, -1, r)
     if dirty != 0:
         wp.atomic_add(changed, 0, 1)
 
