@@ -19,9 +19,9 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-import trimesh
+import torch
 
-from topomesh.remesh.fidelity import dihedral_angles
+from topomesh.metrics import edge_angles as metric_edge_angles
 from topomesh.remesh.io import load_mesh
 from topomesh.remesh.pipeline import remesh
 
@@ -29,16 +29,12 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def edge_angles(verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Dihedral angles (deg) and lengths of the interior edges (same order as ``dihedral_angles``)."""
-    m = trimesh.Trimesh(verts, faces, process=True)  # welds split vertices (STL)
-    ang = dihedral_angles(m.vertices, m.faces)
-    f = np.asarray(m.faces)
-    e = np.sort(np.concatenate((f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]])), axis=1)
-    key = e[:, 0] * (len(m.vertices) + 1) + e[:, 1]
-    uniq, count = np.unique(key, return_counts=True)
-    two = uniq[count == 2]
-    a, b = two // (len(m.vertices) + 1), two % (len(m.vertices) + 1)
-    return ang, np.linalg.norm(m.vertices[a] - m.vertices[b], axis=1)
+    """Dihedral angles (deg) and lengths of the edges shared by two faces, after welding (STL seams)."""
+    ea = metric_edge_angles(torch.as_tensor(np.asarray(verts), dtype=torch.float64),
+                            torch.as_tensor(np.asarray(faces), dtype=torch.long))
+    two = ea.face_count == 2
+    e = ea.edges[two]
+    return ea.angles[two].numpy(), (ea.verts[e[:, 0]] - ea.verts[e[:, 1]]).norm(dim=1).numpy()
 
 
 def render(path: Path, meshes: dict[str, tuple[np.ndarray, np.ndarray]], title: str) -> None:

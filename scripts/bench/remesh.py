@@ -94,7 +94,7 @@ def main(argv=None) -> None:
                 fd = fidelity(v, f, ov, of, n=args.samples)
                 wt = trimesh.Trimesh(ov, of, process=False).is_watertight
                 rows.append(dict(mesh=name, method=f"topomesh_{method}", device=args.device, res=res, time_s=dt,
-                                 faces=len(of), watertight=wt, cd=fd.chamfer, cd_out_in=fd.accuracy, anc=fd.anc,
+                                 faces=len(of), watertight=wt, cd=fd.chamfer, accuracy=fd.accuracy, anc=fd.anc,
                                  f1=fd.fscore,
                                  sharp60=sharp_fraction(ov, of), **{f"t_{k}": times.get(k, 0.0) for k in
                                                                    [*STAGES, "extract_mesh"]}))
@@ -104,7 +104,7 @@ def main(argv=None) -> None:
                 fd = fidelity(v, f, mv, mf, n=args.samples)
                 wt = trimesh.Trimesh(mv, mf, process=False).is_watertight
                 rows.append(dict(mesh=name, method="mesh2sdf", device="cpu", res=res, time_s=dt, faces=len(mf),
-                                 watertight=wt, cd=fd.chamfer, cd_out_in=fd.accuracy, anc=fd.anc, f1=fd.fscore,
+                                 watertight=wt, cd=fd.chamfer, accuracy=fd.accuracy, anc=fd.anc, f1=fd.fscore,
                                  sharp60=sharp_fraction(mv, mf)))
                 tqdm.write(f"{name} res {res} mesh2sdf: {dt:.3f} s, CD {fd.chamfer:.3e}, ANC {fd.anc:.4f}")
 
