@@ -47,14 +47,22 @@ def gt_corner_occupancy(grid: SparseGrid, gt: DMCGrid) -> tuple[torch.Tensor, to
     return occ, known
 
 
+def unique_coords(coords: torch.Tensor, res: int) -> torch.Tensor:
+    """(M, 3) sorted unique rows of voxels (N, 3) in [0, res): ``torch.unique(coords, dim=0)`` through
+    int64 lattice keys, which is a 1-D sort instead of a row-wise one (that one is several times slower)."""
+    c = coords.long()
+    key = torch.unique((c[:, 0] * res + c[:, 1]) * res + c[:, 2])
+    return torch.stack((key // (res * res), (key // res) % res, key % res), dim=1)
+
+
 def dilate_coords(coords: torch.Tensor, res: int, radius: int) -> torch.Tensor:
     """(M, 3) unique voxels within Chebyshev distance ``radius`` of voxels (N, 3), clipped to [0, res)."""
     if radius <= 0:
-        return torch.unique(coords, dim=0)
+        return unique_coords(coords, res)
     r = torch.arange(-radius, radius + 1, device=coords.device)
     off = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
     c = (coords[:, None, :] + off[None]).reshape(-1, 3)
-    return torch.unique(c[((c >= 0) & (c < res)).all(dim=1)], dim=0)
+    return unique_coords(c[((c >= 0) & (c < res)).all(dim=1)], res)
 
 
 def gt_voxel_coords(gts: Sequence[DMCGrid], res: int, band: int = 0) -> torch.Tensor:
@@ -66,7 +74,7 @@ def gt_voxel_coords(gts: Sequence[DMCGrid], res: int, band: int = 0) -> torch.Te
         if gt.res % res or (gt.res // res) & (gt.res // res - 1):
             raise ValueError(f"res {res} is not the GT res {gt.res} divided by a power of two")
         fine = dilate_coords(gt.coords.long(), gt.res, band)
-        c = torch.unique(fine // (gt.res // res), dim=0)
+        c = unique_coords(fine // (gt.res // res), res)
         out.append(torch.cat((torch.full_like(c[:, :1], b), c), dim=1))
     if not out:
         raise ValueError("gts is empty")
