@@ -65,6 +65,8 @@ def test_ddp_ranks_train_on_disjoint_slices_and_end_with_identical_weights(ddp_r
     assert weights_hash(_Holder(state)) == probes[0]["weights"]
     metrics = json.loads((run / "metrics.json").read_text())  # val / test reduced over both ranks
     assert math.isfinite(metrics["val/cd"]) and math.isfinite(metrics["test/cd"])
+    # 1 val and 1 test item on 2 ranks: rank 1's copy only evens out the steps and is not scored twice
+    assert metrics["val/num_meshes"] == 1 and metrics["test/num_meshes"] == 1
     assert (run / "test" / "report" / "report.md").is_file()
 
 

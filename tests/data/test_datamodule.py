@@ -79,6 +79,16 @@ def test_procedural_datamodule_batches_are_sparse(cache):
     assert all(e.shape == (256, 3) for e in batch.eval_points)
     moved = batch.to("cpu")
     assert moved.gts[0].coords.device.type == "cpu" and torch.equal(moved.batch, batch.batch)
+    assert batch.padding == [False, False] and not moved.is_padding(1)
+    # a DDP padding repeat (PaddedIndex, also after pickling to a worker) comes back marked
+    import pickle
+
+    from topomesh.data.collate import PaddedIndex, collate_meshes
+
+    ds = dm.splits["train"]
+    pad = pickle.loads(pickle.dumps(PaddedIndex(1)))
+    assert isinstance(pad, PaddedIndex) and ds[pad].padding and not ds[1].padding and ds[pad].id == ds[1].id
+    assert collate_meshes([ds[0], ds[pad]]).is_padding(1)
 
 
 def _items(dm, ids, field):
@@ -268,6 +278,11 @@ def test_sampler_shards_disjointly_per_rank_and_resumes_on_another_world_size(n)
         assert [p[k] for k in range(per) for p in parts][:n] == full  # interleaved slices of the global order
         if n % world == 0:
             assert not set(parts[0]) & set(parts[1])
+    from topomesh.data.collate import PaddedIndex
+
+    marked = [list(EpochShuffleSampler(data, 3, True, num_replicas=3, rank=r, mark_padding=True)) for r in range(3)]
+    pads = [i for p in marked for i in p if isinstance(i, PaddedIndex)]
+    assert len(pads) == -n % 3 and sorted(i for p in marked for i in p if not isinstance(i, PaddedIndex)) == data
     s = EpochShuffleSampler(data, 3, True, num_replicas=2, rank=1)
     s.set_epoch(1)
     other = list(s)

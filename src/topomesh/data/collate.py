@@ -11,6 +11,14 @@ import torch
 from topomesh.geometry.dmc_grid import DMCGrid
 
 
+class PaddedIndex(int):
+    """A data set index that a DDP sampler repeats only so that every rank gets the same number of
+    items; the data set marks its sample ``padding`` (an ``int`` everywhere else, pickles to workers)."""
+
+    def __reduce__(self):
+        return PaddedIndex, (int(self),)
+
+
 @dataclass
 class MeshSample:
     """One item.
@@ -21,6 +29,8 @@ class MeshSample:
         normals: (P, 3) their unit normals.
         gt: the GT ``DMCGrid`` (grid units, world transform in ``origin`` / ``voxel_size``).
         eval_points: (E, 3) surface samples of the GT in [-1, 1] (evaluation).  eval_normals: (E, 3).
+        padding: a repeat that only evens out the ranks' counts under DDP (``PaddedIndex``); evaluation
+            leaves it out of the metrics.
     """
 
     id: str
@@ -30,6 +40,7 @@ class MeshSample:
     gt: DMCGrid
     eval_points: torch.Tensor
     eval_normals: torch.Tensor
+    padding: bool = False
 
 
 @dataclass
@@ -40,6 +51,7 @@ class MeshBatch:
         points: (P, 3) all items' encoder points.  normals: (P, 3).  batch: (P,) int64 item of each point.
         gts: B GT records.  ids: B ids.  res: the common resolution.
         eval_points, eval_normals: B tensors (E_b, 3).
+        padding: B flags (``MeshSample.padding``); empty means none.
     """
 
     points: torch.Tensor
@@ -50,6 +62,10 @@ class MeshBatch:
     res: int
     eval_points: list[torch.Tensor] = field(default_factory=list)
     eval_normals: list[torch.Tensor] = field(default_factory=list)
+    padding: list[bool] = field(default_factory=list)
+
+    def is_padding(self, b: int) -> bool:
+        return bool(self.padding) and self.padding[b]
 
     def __len__(self) -> int:
         return len(self.gts)
@@ -61,7 +77,7 @@ class MeshBatch:
 
         return MeshBatch(mv(self.points), mv(self.normals), mv(self.batch), [g.to(device) for g in self.gts],
                          list(self.ids), self.res, [mv(t) for t in self.eval_points],
-                         [mv(t) for t in self.eval_normals])
+                         [mv(t) for t in self.eval_normals], list(self.padding))
 
 
 def collate_meshes(samples: Sequence[MeshSample]) -> MeshBatch:
@@ -74,4 +90,5 @@ def collate_meshes(samples: Sequence[MeshSample]) -> MeshBatch:
     batch = torch.cat([torch.full((s.points.shape[0],), b, dtype=torch.long) for b, s in enumerate(samples)])
     return MeshBatch(points=torch.cat([s.points for s in samples]), normals=torch.cat([s.normals for s in samples]),
                      batch=batch, gts=[s.gt for s in samples], ids=[s.id for s in samples], res=ress.pop(),
-                     eval_points=[s.eval_points for s in samples], eval_normals=[s.eval_normals for s in samples])
+                     eval_points=[s.eval_points for s in samples], eval_normals=[s.eval_normals for s in samples],
+                     padding=[s.padding for s in samples])

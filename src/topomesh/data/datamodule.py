@@ -23,7 +23,7 @@ import torch
 from torch.utils.data import DataLoader, DistributedSampler
 
 from topomesh.data import manifest as mf
-from topomesh.data.collate import MeshBatch, collate_meshes
+from topomesh.data.collate import MeshBatch, PaddedIndex, collate_meshes
 from topomesh.data.datasets import POINT_MODES, MeshDataset
 from topomesh.data.prepare import PrepareSettings
 from topomesh.data.sources import DataSource, DataSourceError
@@ -44,15 +44,19 @@ class EpochShuffleSampler(DistributedSampler):
     batches of ``B`` items on each rank, the items consumed are exactly the first ``b * B * num_replicas``
     of the permutation: a resume (:meth:`resume`) skips that prefix, on any number of ranks. When the
     remaining items do not divide evenly, the first ones are repeated so that every rank gets the same
-    count (DDP needs equal steps per rank). A ``DistributedSampler`` subclass, so Lightning does not wrap it.
+    count (DDP needs equal steps per rank); with ``mark_padding`` (evaluation) the repeats come as
+    ``PaddedIndex``, so the metrics count every item once. A ``DistributedSampler`` subclass, so Lightning
+    does not wrap it.
     """
 
-    def __init__(self, data, seed: int = 0, shuffle: bool = True, num_replicas: int = 1, rank: int = 0):
+    def __init__(self, data, seed: int = 0, shuffle: bool = True, num_replicas: int = 1, rank: int = 0,
+                 mark_padding: bool = False):
         if num_replicas < 1 or not 0 <= rank < num_replicas:
             raise ValueError(f"sampler rank {rank} out of range for {num_replicas} replicas")
         # explicit replicas / rank: the base class never queries torch.distributed
         super().__init__(data, num_replicas=num_replicas, rank=rank, shuffle=shuffle, seed=seed)
         self.data = data
+        self.mark_padding = mark_padding
         self._resume: tuple[int, int] | None = None  # (epoch, global items to skip) of a mid-epoch restart
 
     def set_epoch(self, epoch: int) -> None:
@@ -81,7 +85,8 @@ class EpochShuffleSampler(DistributedSampler):
         w = self.num_replicas
         if w > 1 and order:
             pad = -len(order) % w
-            order = order + (order * (pad // len(order) + 1))[:pad]
+            extra = (order * (pad // len(order) + 1))[:pad]
+            order = order + ([PaddedIndex(i) for i in extra] if self.mark_padding else extra)
             order = order[self.rank::w]
         return iter(order)
 
@@ -239,12 +244,13 @@ class MeshDataModule(L.LightningDataModule):
             return 1, 0
         return int(trainer.world_size), int(trainer.global_rank)
 
-    def _sampler(self, ds: MeshDataset, shuffle: bool) -> EpochShuffleSampler:
+    def _sampler(self, ds: MeshDataset, shuffle: bool, mark_padding: bool = False) -> EpochShuffleSampler:
         world, rank = self._world()
-        return EpochShuffleSampler(ds, self.seed, shuffle, num_replicas=world, rank=rank)
+        return EpochShuffleSampler(ds, self.seed, shuffle, num_replicas=world, rank=rank, mark_padding=mark_padding)
 
     def _loader(self, ds: MeshDataset, batch_size: int, shuffle: bool) -> DataLoader:
-        return DataLoader(ds, batch_size=batch_size, sampler=self._sampler(ds, shuffle),
+        """An evaluation loader: DDP padding repeats are marked, so the metrics count every item once."""
+        return DataLoader(ds, batch_size=batch_size, sampler=self._sampler(ds, shuffle, mark_padding=True),
                           num_workers=self.num_workers, collate_fn=collate_meshes,
                           persistent_workers=False)
 

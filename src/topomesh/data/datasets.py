@@ -11,13 +11,14 @@ each item (``origin``, ``voxel_size``) never reaches the network.
 from __future__ import annotations
 
 import hashlib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from topomesh.data.collate import MeshSample
+from topomesh.data.collate import MeshSample, PaddedIndex
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.geometry.flexicubes import to_unit_cube
 
@@ -101,7 +102,9 @@ class MeshDataset(Dataset):
             raise IndexError(idx)
         i = idx % len(self.records)
         if not self.cache:
-            return self.load(i)
-        if i not in self._memo:
-            self._memo[i] = self.load(i)
-        return self._memo[i]
+            sample = self.load(i)
+        else:
+            if i not in self._memo:
+                self._memo[i] = self.load(i)
+            sample = self._memo[i]
+        return replace(sample, padding=True) if isinstance(idx, PaddedIndex) else sample

@@ -38,7 +38,8 @@ from topomesh.models.autoencoder import AutoencoderOutput, MeshAutoencoder
 from topomesh.render import png_bytes
 from topomesh.utils.artifacts import log_artifacts, render_comparison, save_glb, save_obj
 
-LOGGED_METRICS = ("cd", "cd_l2", "f1", "f1_sharp", "anc", "precision", "recall", "accuracy", "completeness")
+LOGGED_METRICS = ("cd", "cd_l2", "f1", "f1_sharp", "anc", "precision", "recall", "accuracy", "completeness",
+                  "num_meshes")  # num_meshes: how many meshes the means are over (all ranks)
 
 
 class TopoVAE(L.LightningModule):
@@ -122,7 +123,9 @@ class TopoVAE(L.LightningModule):
         total, _ = self.loss(out.decoded, batch.gts, out.latent.kl())
         self.log(f"{stage}/loss", total, batch_size=len(batch), sync_dist=True)
         pairs = []
-        for shape, gt, item in zip(out.decoded.shapes, batch.gts, batch.ids, strict=True):
+        for b, (shape, gt, item) in enumerate(zip(out.decoded.shapes, batch.gts, batch.ids, strict=True)):
+            if batch.is_padding(b):  # a DDP repeat of an item another rank scores
+                continue
             gm = gt.to_mesh()
             pred = (shape.mesh.verts.detach(), shape.mesh.faces)
             metric.update(pred[0], pred[1], gm.verts, gm.faces)
