@@ -179,6 +179,20 @@ def sweep_xy_kernel(free: wp.array(dtype=wp.uint32), reach: wp.array(dtype=wp.ui
         wp.atomic_add(changed, 0, 1)
 
 
+@wp.func
+def _fill_word(cur: wp.uint32, f: wp.uint32, up: int) -> wp.uint32:
+    """Spread the set bits of ``cur`` through the runs of free bits ``f`` within one word, towards the
+    high bits (``up`` = 1) or the low bits."""
+    while True:
+        nxt = cur | ((cur >> wp.uint32(1)) & f)
+        if up != 0:
+            nxt = cur | ((cur << wp.uint32(1)) & f)
+        if nxt == cur:
+            break
+        cur = nxt
+    return cur
+
+
 @wp.kernel
 def sweep_z_kernel(free: wp.array(dtype=wp.uint32), reach: wp.array(dtype=wp.uint32), w: int,
                    changed: wp.array(dtype=wp.int32)):
@@ -186,35 +200,24 @@ def sweep_z_kernel(free: wp.array(dtype=wp.uint32), reach: wp.array(dtype=wp.uin
     row = wp.tid()
     base = row * w
     dirty = int(0)
-    carry = wp.uint32(0)
-    for k in range(w):
-        f = free[base + k]
-        old = reach[base + k]
-        cur = old | (carry & f)
-        while True:
-            nxt = cur | ((cur << wp.uint32(1)) & f)
-            if nxt == cur:
-                break
-            cur = nxt
-        if cur != old:
-            reach[base + k] = cur
-            dirty = 1
-        carry = cur >> wp.uint32(31)
-    carry = wp.uint32(0)
-    for kk in range(w):
-        k = w - 1 - kk
-        f = free[base + k]
-        old = reach[base + k]
-        cur = old | ((carry << wp.uint32(31)) & f)
-        while True:
-            nxt = cur | ((cur >> wp.uint32(1)) & f)
-            if nxt == cur:
-                break
-            cur = nxt
-        if cur != old:
-            reach[base + k] = cur
-            dirty = 1
-        carry = cur & wp.uint32(1)
+    for sweep in range(2):  # 0: towards +z (bits shift left), 1: towards -z
+        carry = wp.uint32(0)
+        for kk in range(w):
+            k = kk
+            if sweep == 1:
+                k = w - 1 - kk
+            f = free[base + k]
+            old = reach[base + k]
+            cur = wp.uint32(0)
+            if sweep == 0:
+                cur = _fill_word(old | (carry & f), f, 1)
+                carry = cur >> wp.uint32(31)
+            else:
+                cur = _fill_word(old | ((carry << wp.uint32(31)) & f), f, 0)
+                carry = cur & wp.uint32(1)
+            if cur != old:
+                reach[base + k] = cur
+                dirty = 1
     if dirty != 0:
         wp.atomic_add(changed, 0, 1)
 
