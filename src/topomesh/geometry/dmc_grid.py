@@ -89,10 +89,11 @@ class DMCGrid:
         """The mesh (grid units, or world units when ``world``), triangulated by ``split_bits``."""
         grid, occ = self._grid_and_occupancy
         mesh = mesh_from_vertex_table(grid, occ, self.verts, split_bits=self.split_bits)
-        if world:
-            o = torch.as_tensor(self.origin, dtype=mesh.verts.dtype, device=mesh.verts.device)
-            mesh = replace(mesh, verts=o + mesh.verts * self.voxel_size)
-        return mesh
+        return replace(mesh, verts=self.to_world(mesh.verts)) if world else mesh
+
+    def to_world(self, points: torch.Tensor) -> torch.Tensor:
+        """Points (..., 3) in this grid's units mapped to world units (``origin + p * voxel_size``)."""
+        return torch.as_tensor(self.origin, dtype=points.dtype, device=points.device) + points * self.voxel_size
 
     def to(self, device) -> DMCGrid:
         return replace(self, coords=self.coords.to(device), corner_occ=self.corner_occ.to(device),

@@ -131,8 +131,7 @@ class TopoVAE(L.LightningModule):
             metric.update(pred[0], pred[1], gm.verts, gm.faces)
             # exports in the input mesh's coordinates (a similarity of grid units: the metrics, which
             # normalise by the GT's bounding box, are the same in either frame)
-            o = torch.tensor(gt.origin, dtype=pred[0].dtype, device=pred[0].device)
-            pairs.append((item, (o + gm.verts * gt.voxel_size, gm.faces), (o + pred[0] * gt.voxel_size, pred[1])))
+            pairs.append((item, (gt.to_world(gm.verts), gm.faces), (gt.to_world(pred[0]), pred[1])))
         return pairs
 
     def _log_metrics(self, stage: str, metric: MeshMetrics) -> dict[str, float]:

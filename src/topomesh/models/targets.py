@@ -12,7 +12,7 @@ from collections.abc import Sequence
 import torch
 
 from topomesh.geometry.dmc_grid import DMCGrid, corner_occupancy
-from topomesh.geometry.grid import SparseGrid, point_keys
+from topomesh.geometry.grid import SparseGrid, keys_to_points, point_keys
 
 
 def match_keys(query: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
@@ -50,9 +50,7 @@ def gt_corner_occupancy(grid: SparseGrid, gt: DMCGrid) -> tuple[torch.Tensor, to
 def unique_coords(coords: torch.Tensor, res: int) -> torch.Tensor:
     """(M, 3) sorted unique rows of voxels (N, 3) in [0, res): ``torch.unique(coords, dim=0)`` through
     int64 lattice keys, which is a 1-D sort instead of a row-wise one (that one is several times slower)."""
-    c = coords.long()
-    key = torch.unique((c[:, 0] * res + c[:, 1]) * res + c[:, 2])
-    return torch.stack((key // (res * res), (key // res) % res, key % res), dim=1)
+    return keys_to_points(torch.unique(point_keys(coords, res)), res)
 
 
 def dilate_coords(coords: torch.Tensor, res: int, radius: int) -> torch.Tensor:

@@ -144,9 +144,10 @@ class SparseVoxelTensor:
         padding row whose gradient every absent neighbour would pile onto)."""
         key = ("pairs", kernel_size)
         if key not in self._cache:
-            valid = self.neighbour_index(kernel_size) >= 0  # (N, K^3)
+            nbr = self.neighbour_index(kernel_size)
+            valid = nbr >= 0  # (N, K^3)
             kr = valid.t().nonzero()  # (M, 2) (offset, row), grouped by offset
-            src = self.neighbour_index(kernel_size)[kr[:, 1], kr[:, 0]]
+            src = nbr[kr[:, 1], kr[:, 0]]
             sizes = valid.sum(dim=0).tolist()  # one sync per voxel set, cached with the lookup
             self._cache[key] = list(zip(kr[:, 1].split(sizes), src.split(sizes), strict=True))
         return self._cache[key]
