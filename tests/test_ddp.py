@@ -16,12 +16,14 @@ import torch
 
 from tests.ddp_probe import DDPProbe, weights_hash
 from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_dir is a fixture)
+from topomesh.cli.eval import run_eval
 from topomesh.cli.train import run_train
 
 REPO = Path(__file__).resolve().parents[1]
 PROBE = "+callbacks.ddp_probe._target_=tests.ddp_probe.DDPProbe"
-# 4 distinct items, 1 per batch: 2 steps per rank and epoch, a checkpoint every step (step 3: mid-epoch 1)
-SHORT = ["experiment=smoke", "data.limit=4", "data.repeat=1", "trainer.max_steps=4",
+# 4 distinct items, 1 per batch: 2 steps per rank and epoch, a checkpoint every step (step 3: mid-epoch 1);
+# 3 test items: rank 1 gets a padding repeat
+SHORT = ["experiment=smoke", "data.limit=4", "data.repeat=1", "data.num_test=3", "trainer.max_steps=4",
          "trainer.check_val_every_n_epoch=2", "callbacks.model_checkpoint.every_n_train_steps=1",
          "callbacks.lr_monitor=null"]
 
@@ -65,9 +67,21 @@ def test_ddp_ranks_train_on_disjoint_slices_and_end_with_identical_weights(ddp_r
     assert weights_hash(_Holder(state)) == probes[0]["weights"]
     metrics = json.loads((run / "metrics.json").read_text())  # val / test reduced over both ranks
     assert math.isfinite(metrics["val/cd"]) and math.isfinite(metrics["test/cd"])
-    # 1 val and 1 test item on 2 ranks: rank 1's copy only evens out the steps and is not scored twice
-    assert metrics["val/num_meshes"] == 1 and metrics["test/num_meshes"] == 1
+    # 1 val and 3 test items on 2 ranks: the repeats that even out the steps are not scored twice
+    assert metrics["val/num_meshes"] == 1 and metrics["test/num_meshes"] == 3
     assert (run / "test" / "report" / "report.md").is_file()
+
+
+def test_ddp_test_metrics_equal_a_single_process_test_of_the_same_weights(ddp_run, tmp_path, cache_dir):  # noqa: F811
+    """Sharded evaluation with a padding repeat gives the one-process means (metrics and loss)."""
+    run, _ = ddp_run
+    cfg = compose_cfg("eval", tmp_path, [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", *QUIET[:3]],
+                      cache=cache_dir)  # the run's own config (its data settings) comes with the checkpoint
+    one = run_eval(cfg)
+    ddp = json.loads((run / "metrics.json").read_text())
+    assert one["test/num_meshes"] == ddp["test/num_meshes"] == 3
+    for k in ("loss", "cd", "f1", "anc"):
+        assert ddp[f"test/{k}"] == pytest.approx(one[f"test/{k}"], rel=1e-4, abs=1e-6), k
 
 
 def test_ddp_checkpoint_resumes_on_one_process(ddp_run, tmp_path, cache_dir):  # noqa: F811

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import lightning as L
 import torch
+from torchmetrics import MeanMetric
 
 from topomesh.data.collate import MeshBatch
 from topomesh.losses import TopoMeshLoss
@@ -75,6 +76,8 @@ class TopoVAE(L.LightningModule):
         self.metric_settings = metrics
         self.val_metrics = MeshMetrics(**self.metric_settings)
         self.test_metrics = MeshMetrics(**self.metric_settings)
+        # eval loss means as metrics (sums over the ranks), so that DDP padding repeats can be left out
+        self.val_loss_mean, self.test_loss_mean = MeanMetric(), MeanMetric()
         self.num_renders, self.render_size, self.export_glb, self.seed = num_renders, render_size, export_glb, seed
         self._renders: list[tuple[str, tuple, tuple]] = []
         # log-key prefix and export folder of the test step; multi-resolution evaluation sets
@@ -121,7 +124,11 @@ class TopoVAE(L.LightningModule):
     def _eval_step(self, batch: MeshBatch, stage: str, metric: MeshMetrics):
         out = self(batch, sample=False, training_mesh=False)
         total, _ = self.loss(out.decoded, batch.gts, out.latent.kl())
-        self.log(f"{stage}/loss", total, batch_size=len(batch), sync_dist=True)
+        # DDP padding repeats carry no weight (exactly so with the default eval batch of 1, where a
+        # repeat is a batch of its own)
+        real = sum(not batch.is_padding(b) for b in range(len(batch)))
+        if real:
+            self._loss_mean(metric).update(total.detach(), weight=real)
         pairs = []
         for b, (shape, gt, item) in enumerate(zip(out.decoded.shapes, batch.gts, batch.ids, strict=True)):
             if batch.is_padding(b):  # a DDP repeat of an item another rank scores
@@ -134,10 +141,16 @@ class TopoVAE(L.LightningModule):
             pairs.append((item, (gt.to_world(gm.verts), gm.faces), (gt.to_world(pred[0]), pred[1])))
         return pairs
 
+    def _loss_mean(self, metric: MeshMetrics) -> MeanMetric:
+        return self.val_loss_mean if metric is self.val_metrics else self.test_loss_mean
+
     def _log_metrics(self, stage: str, metric: MeshMetrics) -> dict[str, float]:
         values = metric.compute()
         metric.reset()
         logged = {f"{stage}/{k}": float(values[k]) for k in LOGGED_METRICS if k in values}
+        loss = self._loss_mean(metric)
+        logged[f"{stage}/loss"] = float(loss.compute())
+        loss.reset()
         # compute() has already reduced the sums over the DDP ranks, so every rank holds the same values;
         # sync_dist averages equal numbers (a no-op on one process) and keeps the logger connector in step
         self.log_dict(logged, sync_dist=True)
