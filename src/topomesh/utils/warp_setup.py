@@ -3,6 +3,7 @@ and a line per module load into every CLI's output); ``TOPOMESH_WARP_VERBOSE=1``
 
 from __future__ import annotations
 
+import functools
 import os
 
 import warp as wp
@@ -16,6 +17,7 @@ def init_warp() -> None:
     wp.init()
 
 
+@functools.cache  # asked on every codec call and CPU ray cast; the install does not change in a process
 def warp_cpu_available() -> bool:
     """Whether warp can compile and run kernels on the CPU (its LLVM/Clang library is installed; a
     stripped install, e.g. a CUDA-only bundle, lacks it)."""
