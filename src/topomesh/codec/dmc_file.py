@@ -69,18 +69,26 @@ def _stage(lossless_stage) -> tuple[int, int]:
     raise CodecError(f"lossless_stage must be True, False or one of {sorted(C.COMPRESSORS)}, got {lossless_stage!r}")
 
 
-ENGINES = ("auto", "warp", "numpy")
+ENGINES = ("auto", "warp", "torch", "numpy")
 
 
-def _check_engine(engine: str) -> str:
-    """The engine to run: ``auto`` is ``warp`` where warp can run CPU kernels, else ``numpy`` (same bytes)."""
+def _check_engine(engine: str, device: torch.device | str) -> str:
+    """The engine to run: ``auto`` is ``torch`` for a CUDA device (the grid's, or the one decoded
+    onto), else ``warp`` where warp can run CPU kernels, else ``numpy`` (all three: the same bytes)."""
     if engine not in ENGINES:
         raise CodecError(f"engine must be one of {ENGINES}, got {engine!r}")
     if engine == "auto":
+        if torch.device(device).type == "cuda":
+            return "torch"
         from topomesh.utils.warp_setup import warp_cpu_available
 
         return "warp" if warp_cpu_available() else "numpy"
     return engine
+
+
+def _grid_device(grid: DMCGrid) -> torch.device:
+    coords = getattr(grid, "coords", None)
+    return coords.device if isinstance(coords, torch.Tensor) else torch.device("cpu")
 
 
 def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = True, *,
@@ -95,11 +103,13 @@ def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = Tr
         offset_levels: quantisation levels per coordinate, 2..65536, instead of ``2**offset_bits``
             (a step of 1/levels voxel, to match an error budget between two bit depths).
         level: compressor level (zstd default 3, up to 22; zlib/lzma default 6).
-        engine: "warp" (compiled kernels for the Morton layout, ``fast_morton``; the numpy path where
-            they do not apply), "numpy" (the reference implementation; both write the same bytes) or
-            "auto" (warp where its CPU backend is installed, else numpy).
+        engine: "warp" (compiled CPU kernels for the Morton layout, ``fast_morton``; the numpy path
+            where they do not apply), "torch" (the Morton layout as tensor ops on the grid's device,
+            ``torch_morton``: the GPU path), "numpy" (the reference implementation; all write the same
+            bytes) or "auto" (torch for a CUDA grid, else warp where its CPU backend is installed,
+            else numpy).
     """
-    engine = _check_engine(engine)
+    engine = _check_engine(engine, _grid_device(grid))
     if offset_levels is None:
         if not isinstance(offset_bits, int | np.integer) or not 1 <= offset_bits <= MAX_OFFSET_BITS:
             raise CodecError(f"offset_bits must be an integer in [1, {MAX_OFFSET_BITS}], got {offset_bits!r}")
@@ -110,7 +120,13 @@ def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = Tr
         levels = int(offset_levels)
     layout, compressor = _stage(lossless_stage)
     origin, voxel_size = check_normalisation(grid.origin, grid.voxel_size)
-    fast = fast_morton.write(grid, levels) if layout == C.LAYOUT_MORTON and engine == "warp" else None
+    fast = None
+    if layout == C.LAYOUT_MORTON and engine == "warp":
+        fast = fast_morton.write(grid, levels)
+    elif layout == C.LAYOUT_MORTON and engine == "torch":
+        from topomesh.codec import torch_morton_write
+
+        fast = torch_morton_write.write(grid, levels)
     if fast is not None:
         streams, flags, n, rows, exc = fast
     else:
@@ -156,8 +172,8 @@ def decode(data: bytes, device: torch.device | str = "cpu", *, max_voxels: int =
     """Parse ``.dmc`` bytes back into a DMCGrid on ``device``; CodecError on any invalid input.
 
     ``max_voxels`` bounds what a (valid-looking) file may make the decoder allocate; ``engine`` as
-    in ``encode`` (both give the same grid)."""
-    engine = _check_engine(engine)
+    in ``encode`` (all give the same grid; ``auto`` picks torch for a CUDA ``device``)."""
+    engine = _check_engine(engine, device)
     header, streams, start = C.read_header(data)
     _check_counts(header, streams, max_voxels)
     view = memoryview(data)
@@ -169,6 +185,11 @@ def decode(data: bytes, device: torch.device | str = "cpu", *, max_voxels: int =
     h = header
     if h.layout == C.LAYOUT_PACKED:
         rec = layout_packed.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions)
+    elif engine == "torch" and h.num_voxels > 0:
+        from topomesh.codec import torch_morton_read
+
+        return torch_morton_read.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags,
+                                      h.origin, h.voxel_size, device)
     elif engine == "warp" and 0 < h.num_voxels <= fast_morton.MAX_VOXELS:
         return fast_morton.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags, h.origin,
                                 h.voxel_size, device)
