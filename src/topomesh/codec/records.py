@@ -41,7 +41,8 @@ class VoxelRecords:
         return self.case.shape[0]
 
 
-def _numpy(t: torch.Tensor, name: str, shape: tuple[int, ...], kind: str) -> np.ndarray:
+def _checked(t: torch.Tensor, name: str, shape: tuple[int, ...], kind: str) -> torch.Tensor:
+    """``t`` (half precision widened to float32) once its type, shape and dtype kind are right; CodecError otherwise."""
     if not isinstance(t, torch.Tensor):
         raise CodecError(f"grid.{name} must be a torch.Tensor, got {type(t).__name__}")
     if tuple(t.shape) != shape:
@@ -52,7 +53,7 @@ def _numpy(t: torch.Tensor, name: str, shape: tuple[int, ...], kind: str) -> np.
         raise CodecError(f"grid.{name} must be a {kind} tensor, got dtype {t.dtype}")
     if kind == "float" and t.dtype not in (torch.float32, torch.float64):
         t = t.float()  # half precision has no numpy twin for bfloat16
-    return t.detach().cpu().numpy()
+    return t.detach()
 
 
 def check_normalisation(origin, voxel_size) -> tuple[tuple[float, float, float], float]:
@@ -72,8 +73,8 @@ def pack_split_bits(split: np.ndarray) -> np.ndarray:
     return b[:, 0] | (b[:, 1] << 1) | (b[:, 2] << 2)
 
 
-def grid_arrays(grid: DMCGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Check a grid's fields and return them as CPU numpy arrays: coords (N, 3) int64, corner_occ
+def grid_tensors(grid: DMCGrid) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Check a grid's fields and return them on the grid's device: coords (N, 3) int64, corner_occ
     (N, 8) bool, verts (N, 4, 3) float32 or float64, split_bits (N, 3) bool (coordinates not yet
     checked against ``res``)."""
     res = grid.res
@@ -83,11 +84,16 @@ def grid_arrays(grid: DMCGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
     if not isinstance(coords, torch.Tensor) or coords.dim() != 2:
         raise CodecError(f"grid.coords must be an (N, 3) tensor, got {getattr(coords, 'shape', type(coords))}")
     n = coords.shape[0]
-    coords = _numpy(coords, "coords", (n, 3), "int").astype(np.int64, copy=False)
-    occ = _numpy(grid.corner_occ, "corner_occ", (n, 8), "bool")
-    verts = _numpy(grid.verts, "verts", (n, T.MAX_GROUPS, 3), "float")
-    split = _numpy(grid.split_bits, "split_bits", (n, 3), "bool")
+    coords = _checked(coords, "coords", (n, 3), "int").long()
+    occ = _checked(grid.corner_occ, "corner_occ", (n, 8), "bool")
+    verts = _checked(grid.verts, "verts", (n, T.MAX_GROUPS, 3), "float")
+    split = _checked(grid.split_bits, "split_bits", (n, 3), "bool")
     return coords, occ, verts, split
+
+
+def grid_arrays(grid: DMCGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``grid_tensors`` as CPU numpy arrays."""
+    return tuple(t.cpu().numpy() for t in grid_tensors(grid))
 
 
 def records_from_grid(grid: DMCGrid, levels: int, morton: bool) -> tuple[VoxelRecords, np.ndarray | None]:
