@@ -1,7 +1,7 @@
 """Benchmark of the .dmc codec against Draco (DracoPy), in one run.
 
     python scripts/bench/codec.py [--res 256 512] [--shapes torus] [--meshes spot.obj] [--out bench/results/codec]
-                                  [--cache /tmp/dmc_grids]
+                                  [--cache /tmp/dmc_grids] [--device cuda]
 
 For each DMC grid (a band of an analytic shape through FlexiCubes, and real meshes from
 ../shared/meshes remeshed by topomesh.remesh when it is available) it measures, on the grid's mesh
@@ -10,7 +10,9 @@ baseline):
 
 * ours: ``encode`` / ``decode`` at several offset bit depths, packed layout and lossless stage (zstd at
   level 3, the default, and at 1 and 19; the lossless stage with the warp kernels, the default
-  engine, and with the numpy reference, ``engine="numpy"``, to show what the kernels gain), plus,
+  engine, and with the numpy reference, ``engine="numpy"``, to show what the kernels gain; with
+  ``--device cuda`` also dmc-zstd-cuda and dmc-zstd1-cuda: the torch engine with the grid on the GPU,
+  decoding onto it, zstd on the host, against Draco on the same host's CPU), plus,
   for each Draco setting, the offset levels that match its max error (``offset_levels =
   ceil(sqrt(3) / (2 * draco_max_err))``: our Euclidean max error is ``sqrt(3) / (2 * levels)``
   voxels);
@@ -33,6 +35,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import os
 import time
 from pathlib import Path
 
@@ -47,7 +50,7 @@ from topomesh.geometry.flexicubes import flexicubes
 from topomesh.geometry.grid import SparseGrid
 
 REPO = Path(__file__).resolve().parents[2]
-MESHES = REPO.parent / "shared" / "meshes"
+MESHES = Path(os.environ.get("TOPOMESH_MESHES", REPO.parent / "shared" / "meshes"))
 BITS = (2, 4, 6, 8, 10)
 DRACO = ((11, 7), (11, 10), (14, 7), (14, 10))
 
@@ -58,7 +61,7 @@ def shape_grid(name: str, res: int) -> DMCGrid:
     return dmc_grid_from_mesh(flexicubes(g, shapes.sample_corners(g, sdf)), origin=(-1.0,) * 3, voxel_size=2.0 / res)
 
 
-def remeshed_grid(path: Path, res: int) -> DMCGrid | None:
+def remeshed_grid(path: Path, res: int, device: str = "cpu") -> DMCGrid | None:
     try:
         from topomesh.remesh.io import load_mesh
         from topomesh.remesh.pipeline import remesh
@@ -66,7 +69,8 @@ def remeshed_grid(path: Path, res: int) -> DMCGrid | None:
         print(f"skipping {path.name}: topomesh.remesh not available ({exc})")
         return None
     verts, faces = load_mesh(path)
-    return remesh(verts, faces, res).dmc
+    g = remesh(verts, faces, res, device=device).dmc
+    return DMCGrid(g.res, g.coords.cpu(), g.corner_occ.cpu(), g.verts.cpu(), g.split_bits.cpu(), g.origin, g.voxel_size)
 
 
 def cached(make, path: Path | None) -> DMCGrid | None:
@@ -120,9 +124,38 @@ CODECS = (  # name, lossless_stage, zstd level, engine
     ("zstd1", True, 1, "warp"),
     ("zstd19", True, 19, "warp"),
 )
+CUDA_CODECS = (  # the torch engine with the grid on the GPU and decoding onto it; zstd on the host
+    ("zstd-cuda", True, None, "torch"),
+    ("zstd1-cuda", True, 1, "torch"),
+)
 
 
-def bench_grid(label: str, grid: DMCGrid, repeat: int, bits_list) -> list[dict]:
+def codecs(device: str, only: list[str] | None = None) -> tuple:
+    """What runs here: the CPU codecs (the warp ones where warp can compile CPU kernels), and with a
+    CUDA device the GPU ones; ``only``: those names alone."""
+    from topomesh.utils.warp_setup import warp_cpu_available
+
+    cpu = tuple(c for c in CODECS if c[3] != "warp" or warp_cpu_available())
+    return tuple(c for c in cpu + (CUDA_CODECS if device == "cuda" else ()) if not only or c[0] in only)
+
+
+def on_device(grid: DMCGrid, device: str) -> DMCGrid:
+    return DMCGrid(grid.res, grid.coords.to(device), grid.corner_occ.to(device), grid.verts.to(device),
+                   grid.split_bits.to(device), grid.origin, grid.voxel_size)
+
+
+def synced(fn):
+    """``fn`` timed to the end of its GPU work."""
+    def run():
+        out = fn()
+        if torch.cuda.is_available():
+            torch.cuda.synchronize()
+        return out
+    return run
+
+
+def bench_grid(label: str, grid: DMCGrid, repeat: int, bits_list, device: str = "cpu",
+               only: list[str] | None = None) -> list[dict]:
     import DracoPy
 
     mesh = grid.to_mesh()  # grid units: errors come out in voxels
@@ -152,12 +185,14 @@ def bench_grid(label: str, grid: DMCGrid, repeat: int, bits_list) -> list[dict]:
     for e in sorted(set(draco_err)):
         levels = min(1 << 16, max(2, math.ceil(math.sqrt(3) / (2 * e))))
         configs.append((f"levels={levels}", {"offset_levels": levels}))
-    for name, stage, level, engine in CODECS:
+    for name, stage, level, engine in codecs(device, only):
+        dev = "cuda" if name.endswith("-cuda") else "cpu"
+        src = on_device(grid, dev)
         for config, kw in configs:
-            enc, data = best_time(lambda kw=kw, s=stage, lv=level, e=engine: encode(grid, lossless_stage=s, level=lv,
-                                                                                     engine=e, **kw), repeat)
-            dec, back = best_time(lambda d=data, e=engine: decode(d, engine=e), repeat)
-            got = back.to_mesh().verts.double().numpy()  # same vertex order (voxel-key order)
+            enc, data = best_time(synced(lambda g=src, kw=kw, s=stage, lv=level, e=engine: encode(
+                g, lossless_stage=s, level=lv, engine=e, **kw)), repeat)
+            dec, back = best_time(synced(lambda d=data, e=engine, dv=dev: decode(d, device=dv, engine=e)), repeat)
+            got = back.to_mesh().verts.double().cpu().numpy()  # same vertex order (voxel-key order)
             floor = zstd_floor(data, level, repeat) if stage else None
             add(f"dmc-{name}", config, len(data), enc, dec, *errors(verts, got), t_mesh, floor)
     return rows
@@ -168,7 +203,7 @@ def matched(rows: list[dict]) -> list[dict]:
     levels 3 and 1, and the packed layout), with the numpy reference's time for the same file."""
     out = []
     for d in (r for r in rows if r["codec"] == "draco"):
-        for codec in ("dmc-zstd", "dmc-zstd1", "dmc-packed"):
+        for codec in ("dmc-zstd", "dmc-zstd1", "dmc-zstd-cuda", "dmc-zstd1-cuda", "dmc-packed"):
             ours = [r for r in rows if r["dataset"] == d["dataset"] and r["res"] == d["res"] and r["codec"] == codec
                     and r["max_err_vox"] <= d["max_err_vox"]]
             if not ours:
@@ -209,17 +244,24 @@ def main(argv=None) -> None:
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "codec"))
     ap.add_argument("--note", default="", help="context for the .md (machine, load)")
     ap.add_argument("--cache", default=None, help="folder to keep the built grids in (.npz), for reruns")
+    ap.add_argument("--device", default="cpu", choices=["cpu", "cuda"],
+                    help="cuda: also time the torch engine on the GPU (grid there, decoded onto it), and remesh there")
+    ap.add_argument("--codecs", nargs="*", default=None,
+                    help=f"only these of ours: {[c[0] for c in CODECS + CUDA_CODECS]} (default: all that run here)")
     args = ap.parse_args(argv)
     torch.set_num_threads(max(1, torch.get_num_threads()))
     cache = Path(args.cache) if args.cache else None
     t = time.perf_counter()
     warm = shape_grid("torus", 16)
     decode(encode(warm, 4))  # compiles (or loads) the warp kernels before anything is timed
+    if args.device == "cuda":
+        decode(encode(on_device(warm, "cuda"), 4), device="cuda")  # CUDA context and kernels
     print(f"warm-up (warp kernel compile / load): {time.perf_counter() - t:.1f} s", flush=True)
     rows = []
     for res in args.res:
         jobs = [(f"{s} (band)", f"{s}_{res}", lambda s=s, r=res: shape_grid(s, r)) for s in args.shapes]
-        jobs += [(f"{m} (remeshed)", f"{Path(m).stem}_{res}", lambda m=m, r=res: remeshed_grid(MESHES / m, r))
+        jobs += [(f"{m} (remeshed)", f"{Path(m).stem}_{res}",
+                  lambda m=m, r=res: remeshed_grid(MESHES / m, r, args.device))
                  for m in args.meshes if (MESHES / m).exists()]
         for label, key, make in jobs:
             t = time.perf_counter()
@@ -227,7 +269,7 @@ def main(argv=None) -> None:
             if grid is None:
                 continue
             print(f"{label} @ {res}: {grid.num_voxels} voxels (built in {time.perf_counter() - t:.1f} s)", flush=True)
-            rows += bench_grid(label, grid, args.repeat, args.bits)
+            rows += bench_grid(label, grid, args.repeat, args.bits, args.device, args.codecs)
     cols = ["dataset", "res", "V", "codec", "config", "bytes", "reduction", "total_s", "enc_s", "dec_s", "max_err_vox",
             "mean_err_vox"]
     pairs = matched(rows)
