@@ -76,6 +76,21 @@ def test_remeshed_surface_matches_the_reference(shared_meshes):
         assert_same_grid(decode(ref), decode(ref, engine="numpy"))
 
 
+def test_both_sorts_match_the_reference():
+    """Codes of <= 30 bits take the counting sort (two threads from 65536 voxels), longer ones warp's
+    radix sort (res > 1024)."""
+    big = shuffled(random_grid(3, res=48), 2)
+    assert big.num_voxels >= 1 << 16
+    small = random_grid(4, res=6)
+    spread = small.coords * 300 + torch.tensor([7, 500, 3])
+    sparse = shuffled(DMCGrid(2048, spread, small.corner_occ, small.verts + (spread - small.coords)[:, None, :],
+                              small.split_bits, small.origin, small.voxel_size), 3)
+    for grid in (big, sparse):
+        ref = encode(grid, offset_levels=300, engine="numpy")
+        assert encode(grid, offset_levels=300, engine="warp") == ref
+        assert_same_grid(decode(ref, engine="warp"), decode(ref, engine="numpy"))
+
+
 def test_int32_coords_and_float64_verts_take_their_paths():
     grid = shape_grid("box", res=9)
     as_int32 = DMCGrid(grid.res, grid.coords.int(), grid.corner_occ, grid.verts, grid.split_bits)

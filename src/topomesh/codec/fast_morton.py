@@ -3,7 +3,8 @@ same streams, and the same grid back, as the numpy reference (``engine="numpy"``
 passes over the voxels instead of dozens of numpy ones (3-6x faster on large grids).
 
 Encoding: one pass in input order (Morton code, case, split byte, quantised and folded offsets per
-voxel, sequential reads of the grid), warp's radix sort of the codes, then two passes in Morton order
+voxel, sequential reads of the grid), a counting sort of the codes (by the top digit, then each bucket in
+cache; warp's radix sort beyond res 1024), then two passes in Morton order
 side by side on two threads (residual and split streams; blocks: occupancy and the octree's last
 level). Decoding: the octree level by level, one pass for the corner cases (and the row histogram),
 one for the outputs, in two halves on two threads.
@@ -87,20 +88,55 @@ def _both(first, second):
     return pending.result(), out
 
 
-def _sort_by_code(codes: wp.array, n: int, key_bits: int) -> tuple[wp.array, wp.array]:
+SORT_KEY_BITS = 30  # codes of up to 30 bits (res <= 1024) take the counting sort: index and code in a word
+_SERIAL_SORT = 1 << 16  # below this many voxels, a thread hand-off costs more than it saves
+
+
+def _top_shift(key_bits: int) -> int:
+    """Shift of the top 10-bit digit of ``KE.sort_top_pass`` for codes of ``key_bits`` bits; -1: warp's
+    uint64 radix sort instead."""
+    return max(0, key_bits - 10) if key_bits <= SORT_KEY_BITS else -1
+
+
+def _sort_by_code(codes: wp.array, n: int, key_bits: int, unordered: int,
+                  top_histogram: np.ndarray) -> tuple[wp.array, wp.array]:
     """Codes (N,) in increasing order and their input indices (N,) int32 (identity when already
-    strictly increasing; duplicates are counted by ``blocks_pass_serial``)."""
-    counts = wp.zeros(1, dtype=wp.int32, device=CPU)
-    if n > 1:
-        _launch(KE.order_check, n - 1, [codes, counts])
-    if not int(counts.numpy()[0]):
+    strictly increasing: ``unordered`` pairs are not; duplicates are counted by ``blocks_pass_serial``).
+    Codes of <= 30 bits: a counting sort by the top 10-bit digit (``KE.sort_top_pass``, from its
+    histogram (2 halves, 1024) in ``voxel_records``), then each bucket in cache (``KE.sort_buckets``),
+    both on two threads; longer ones: warp's radix sort."""
+    if not unordered:
         return codes, wp.array(np.arange(n, dtype=np.int32), device=CPU)
-    keys = wp.empty(2 * n, dtype=wp.uint64, device=CPU)
-    values = wp.empty(2 * n, dtype=wp.int32, device=CPU)
-    wp.copy(keys, codes, count=n)
-    values.numpy()[:n] = np.arange(n, dtype=np.int32)
-    wp.utils.radix_sort_pairs(keys, values, n, 0, key_bits)
-    return keys[:n], values[:n]
+    shift = _top_shift(key_bits)
+    if shift < 0:
+        keys = wp.empty(2 * n, dtype=wp.uint64, device=CPU)
+        values = wp.empty(2 * n, dtype=wp.int32, device=CPU)
+        wp.copy(keys, codes, count=n)
+        values.numpy()[:n] = np.arange(n, dtype=np.int32)
+        wp.utils.radix_sort_pairs(keys, values, n, 0, key_bits)
+        return keys[:n], values[:n]
+    packed = wp.empty(n, dtype=wp.uint64, device=CPU)  # then the sorted codes, in place
+    temp = codes  # the input codes are read once, by the first pass
+    order = wp.empty(n, dtype=wp.int32, device=CPU)
+    total = top_histogram.sum(axis=0)
+    bucket_start = np.zeros(1025, dtype=np.int32)
+    np.cumsum(total, out=bucket_start[1:])
+    first = _wp(bucket_start[:-1].copy(), wp.int32)  # consumed
+    passes = -(-shift // 10)
+    cursors = wp.empty((2, 2048), dtype=wp.int32, device=CPU)
+    w_start = _wp(bucket_start, wp.int32)
+    if n < _SERIAL_SORT:
+        _launch(KE.sort_top_pass, 1, [0, n, shift, codes, first, packed])
+        _launch(KE.sort_buckets, 1, [0, 1024, w_start, passes, packed, temp, cursors[0], packed, order])
+        return packed, order
+    half = n // 2
+    second = _wp(bucket_start[:-1] + top_histogram[0], wp.int32)
+    _both(lambda: _launch(KE.sort_top_pass, 1, [0, half, shift, codes, first, packed]),
+          lambda: _launch(KE.sort_top_pass, 1, [half, n, shift, codes, second, packed]))
+    split = int(np.searchsorted(bucket_start, half))
+    _both(lambda: _launch(KE.sort_buckets, 1, [0, split, w_start, passes, packed, temp, cursors[0], packed, order]),
+          lambda: _launch(KE.sort_buckets, 1, [split, 1024, w_start, passes, packed, temp, cursors[1], packed, order]))
+    return packed, order
 
 
 def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] | None:
@@ -114,19 +150,26 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     codes = wp.empty(n, dtype=wp.uint64, device=CPU)
     record = wp.empty((n, 16), dtype=wp.uint16, device=CPU)
     row_histograms = wp.zeros((2, NUM_ROW_CONTEXTS), dtype=wp.int32, device=CPU)
-    counters = wp.zeros((2, 3), dtype=wp.int32, device=CPU)
+    counters = wp.zeros((2, 4), dtype=wp.int32, device=CPU)
+    depth = octree_levels(res)
+    key_shift = _top_shift(3 * depth)
+    top_histogram = wp.zeros((2, 1024), dtype=wp.int32, device=CPU)
     occ_words = np.ascontiguousarray(occ).view("<u8").reshape(n)
     common = [_wp(coords, wp.int64), _wp(occ_words, wp.uint64), _wp(split.view(np.uint8), wp.uint8),
               _wp(verts, wp.float32), wp.int64(res), levels, tab["spread"], tab["rows_per_case"], _predicted(levels),
               codes, record]
     half = n // 2
-    _both(lambda: _launch(KE.voxel_records, half, [0, *common, row_histograms[0], counters[0]]),
-          lambda: _launch(KE.voxel_records, n - half, [half, *common, row_histograms[1], counters[1]]))
-    outside, exc, rows = (int(v) for v in counters.numpy().sum(axis=0))
+    _both(lambda: _launch(KE.voxel_records, half, [0, *common, row_histograms[0], counters[0], key_shift,
+                                                   top_histogram[0]]),
+          lambda: _launch(KE.voxel_records, n - half, [half, *common, row_histograms[1], counters[1], key_shift,
+                                                       top_histogram[1]]))
+    outside, exc, rows, unordered = (int(v) for v in counters.numpy().sum(axis=0))
     if outside:
         raise CodecError(f"grid.coords must lie in [0, {res}), got {outside} voxel(s) outside")
-    depth = octree_levels(res)
-    codes, order = _sort_by_code(codes, n, 3 * depth)
+    code_array = codes.numpy()
+    if 0 < half and code_array[half] <= code_array[half - 1]:
+        unordered += 1
+    codes, order = _sort_by_code(codes, n, 3 * depth, unordered, top_histogram.numpy())
 
     kept, k, two_bytes = rows - exc, P.digits_per_byte(levels), int(levels > 256)
     row_cursor = wp.array(np.cumsum(row_histograms.numpy().sum(axis=0), dtype=np.int32)

@@ -47,7 +47,7 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
                   levels: int, spread: wp.array(dtype=wp.uint64), rows_per_case: wp.array(dtype=wp.int32),
                   predicted: wp.array3d(dtype=wp.int32), codes: wp.array(dtype=wp.uint64),
                   record: wp.array2d(dtype=wp.uint16), histogram: wp.array(dtype=wp.int32),
-                  counters: wp.array(dtype=wp.int32)):
+                  counters: wp.array(dtype=wp.int32), key_shift: int, top_histogram: wp.array(dtype=wp.int32)):
     """Per voxel (threads for voxels start, start + 1, ..., in input order, so every read is
     sequential; two launches share the voxels between two threads), corner occupancy as one word a
     voxel (N,) (its 8 bytes 0/1): Morton code (N,) uint64 and
@@ -56,7 +56,11 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
     prediction; [12] corner case (bit c = corner c) | split byte << 8 (bit a = axis a); [13] bit g
     set for an exception row (an offset outside [0, 1] or not finite). histogram (1024,): rows by
     context 4 case + g, exceptions left out; counters = (voxels outside [0, res), exception rows,
-    rows) of these voxels. (CPU atomics are plain adds: each launch has its own histogram and counters.)"""
+    rows, pairs (i - 1, i) with i > start whose codes are not strictly increasing) of these voxels;
+    top_histogram (1024,): with key_shift >= 0, the histogram of the codes' top digit
+    ``(code >> key_shift) & 1023`` (``sort_top_pass``). (CPU atomics are plain adds, and the
+    threads of a CPU launch run one after another in tid order: each launch has its own histograms
+    and counters, and voxel i - 1's code is written before voxel i reads it.)"""
     i = start + wp.tid()
     x = coords[i, 0]
     y = coords[i, 1]
@@ -66,7 +70,14 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
         x = wp.int64(0)
         y = wp.int64(0)
         z = wp.int64(0)
-    codes[i] = morton_code(x, y, z, spread)
+    code = morton_code(x, y, z, spread)
+    codes[i] = code
+    if i > start:
+        if code <= codes[i - 1]:
+            wp.atomic_add(counters, 3, 1)
+    if key_shift >= 0:
+        digit = int((code >> wp.uint64(key_shift)) & wp.uint64(1023))
+        top_histogram[digit] = top_histogram[digit] + 1
     # the 8 corner bytes (0/1) as one little-endian word: a multiply gathers their low bits into the top byte
     c = int((occ[i] * wp.uint64(0x0102040810204080)) >> wp.uint64(56))
     s = int(0)
@@ -100,11 +111,88 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
 
 
 @wp.kernel
-def order_check(codes: wp.array(dtype=wp.uint64), counts: wp.array(dtype=wp.int32)):
-    """N - 1 threads: counts[0] += pairs not strictly increasing."""
-    i = wp.tid()
-    if codes[i + 1] <= codes[i]:
-        wp.atomic_add(counts, 0, 1)
+def sort_top_pass(start: int, end: int, shift: int, codes: wp.array(dtype=wp.uint64),
+                  cursor: wp.array(dtype=wp.int32), packed: wp.array(dtype=wp.uint64)):
+    """One thread, the first pass of the counting sort of codes (N,) of at most 30 bits
+    (``sort_buckets`` the rest): elements start..end - 1 stably by their top digit
+    ``(code >> shift) & 1023`` to packed[cursor[digit]] (N,) as ``code << 32 | index`` (cursor
+    (1024,) the exclusive scan of the digit histogram plus the counts before ``start``; consumed)."""
+    s = wp.uint64(shift)
+    mask = wp.uint64(1023)
+    for v in range(start, end):
+        code = codes[v]
+        digit = int((code >> s) & mask)
+        p = cursor[digit]
+        cursor[digit] = p + 1
+        packed[p] = (code << wp.uint64(32)) | wp.uint64(v)
+
+
+@wp.func
+def bucket_pass(lo: int, hi: int, shift: int, src: wp.array(dtype=wp.uint64), cursor: wp.array(dtype=wp.int32),
+                base: int, dst: wp.array(dtype=wp.uint64)):
+    """A stable counting-sort pass of src[lo:hi] into dst by the 10-bit digit at ``shift`` of the
+    code (cursor[base:base + 1024] the bucket's exclusive scan, from lo; consumed)."""
+    s = wp.uint64(shift + 32)
+    mask = wp.uint64(1023)
+    for v in range(lo, hi):
+        x = src[v]
+        d = base + int((x >> s) & mask)
+        p = cursor[d]
+        cursor[d] = p + 1
+        dst[p] = x
+
+
+@wp.kernel
+def sort_buckets(first: int, last: int, bucket_start: wp.array(dtype=wp.int32), passes: int,
+                 packed: wp.array(dtype=wp.uint64), temp: wp.array(dtype=wp.uint64), cursor: wp.array(dtype=wp.int32),
+                 codes_out: wp.array(dtype=wp.uint64), order: wp.array(dtype=wp.int32)):
+    """One thread, buckets first..last - 1 of ``sort_top_pass`` (bucket b: packed[bucket_start[b]:
+    bucket_start[b + 1]], (1025,)), each sorted on its own (in cache) by the code bits below the top
+    digit, ``passes`` (0 to 2) 10-bit digits, and unpacked to the sorted codes (N,) and their input
+    indices (N,) (codes_out may be packed itself: each word is read before its place is written).
+    Within a bucket the indices increase (a stable pass), so ordering ``code << 32 |
+    index`` is the stable order: small buckets take an insertion sort of these words. temp (N,)
+    scratch (may be the input codes, read by then); cursor (2048,) this thread's counters."""
+    for b in range(first, last):
+        lo = bucket_start[b]
+        hi = bucket_start[b + 1]
+        if hi - lo < 48 or passes == 0:
+            for v in range(lo + 1, hi):
+                x = packed[v]
+                t = v
+                while t > lo:
+                    if packed[t - 1] <= x:
+                        break
+                    packed[t] = packed[t - 1]
+                    t = t - 1
+                packed[t] = x
+        else:
+            for d in range(passes * 1024):
+                cursor[d] = 0
+            for v in range(lo, hi):
+                k = packed[v] >> wp.uint64(32)
+                for d in range(passes):
+                    digit = d * 1024 + int((k >> wp.uint64(10 * d)) & wp.uint64(1023))
+                    cursor[digit] = cursor[digit] + 1
+            for d in range(passes):
+                total = lo
+                for j in range(1024):
+                    c = cursor[d * 1024 + j]
+                    cursor[d * 1024 + j] = total
+                    total = total + c
+            bucket_pass(lo, hi, 0, packed, cursor, 0, temp)
+            if passes == 2:
+                bucket_pass(lo, hi, 10, temp, cursor, 1024, packed)
+        if passes == 1 and hi - lo >= 48:
+            for v in range(lo, hi):
+                x = temp[v]
+                codes_out[v] = x >> wp.uint64(32)
+                order[v] = int(x & wp.uint64(0xFFFFFFFF))
+        else:
+            for v in range(lo, hi):
+                x = packed[v]
+                codes_out[v] = x >> wp.uint64(32)
+                order[v] = int(x & wp.uint64(0xFFFFFFFF))
 
 
 @wp.kernel
