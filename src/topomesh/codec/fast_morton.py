@@ -98,15 +98,16 @@ def _top_shift(key_bits: int) -> int:
     return max(0, key_bits - 10) if key_bits <= SORT_KEY_BITS else -1
 
 
-def _sort_by_code(codes: wp.array, n: int, key_bits: int, unordered: int,
-                  top_histogram: np.ndarray) -> tuple[wp.array, wp.array]:
-    """Codes (N,) in increasing order and their input indices (N,) int32 (identity when already
-    strictly increasing: ``unordered`` pairs are not; duplicates are counted by ``blocks_pass_serial``).
+def _sort_by_code(codes: wp.array, words: wp.array, n: int, key_bits: int, unordered: int,
+                  top_histogram: np.ndarray) -> tuple[wp.array, wp.array, wp.array]:
+    """Codes (N,) in increasing order, their input indices (N,) int32 (identity when already
+    strictly increasing: ``unordered`` pairs are not; duplicates are counted by ``blocks_pass_serial``)
+    and ``words`` (N,) in that order.
     Codes of <= 30 bits: a counting sort by the top 10-bit digit (``KE.sort_top_pass``, from its
     histogram (2 halves, 1024) in ``voxel_records``), then each bucket in cache (``KE.sort_buckets``),
     both on two threads; longer ones: warp's radix sort."""
     if not unordered:
-        return codes, wp.array(np.arange(n, dtype=np.int32), device=CPU)
+        return codes, wp.array(np.arange(n, dtype=np.int32), device=CPU), words
     shift = _top_shift(key_bits)
     if shift < 0:
         keys = wp.empty(2 * n, dtype=wp.uint64, device=CPU)
@@ -114,10 +115,11 @@ def _sort_by_code(codes: wp.array, n: int, key_bits: int, unordered: int,
         wp.copy(keys, codes, count=n)
         values.numpy()[:n] = np.arange(n, dtype=np.int32)
         wp.utils.radix_sort_pairs(keys, values, n, 0, key_bits)
-        return keys[:n], values[:n]
+        return keys[:n], values[:n], _wp(words.numpy()[values.numpy()[:n]], wp.uint16)
     packed = wp.empty(n, dtype=wp.uint64, device=CPU)  # then the sorted codes, in place
     temp = codes  # the input codes are read once, by the first pass
     order = wp.empty(n, dtype=wp.int32, device=CPU)
+    sorted_words = wp.empty(n, dtype=wp.uint16, device=CPU)
     total = top_histogram.sum(axis=0)
     bucket_start = np.zeros(1025, dtype=np.int32)
     np.cumsum(total, out=bucket_start[1:])
@@ -125,18 +127,20 @@ def _sort_by_code(codes: wp.array, n: int, key_bits: int, unordered: int,
     passes = -(-shift // 10)
     cursors = wp.empty((2, 2048), dtype=wp.int32, device=CPU)
     w_start = _wp(bucket_start, wp.int32)
+    tail = [passes, packed, temp]
+    out = [packed, order, words, sorted_words]
     if n < _SERIAL_SORT:
         _launch(KE.sort_top_pass, 1, [0, n, shift, codes, first, packed])
-        _launch(KE.sort_buckets, 1, [0, 1024, w_start, passes, packed, temp, cursors[0], packed, order])
-        return packed, order
+        _launch(KE.sort_buckets, 1, [0, 1024, w_start, *tail, cursors[0], *out])
+        return packed, order, sorted_words
     half = n // 2
     second = _wp(bucket_start[:-1] + top_histogram[0], wp.int32)
     _both(lambda: _launch(KE.sort_top_pass, 1, [0, half, shift, codes, first, packed]),
           lambda: _launch(KE.sort_top_pass, 1, [half, n, shift, codes, second, packed]))
     split = int(np.searchsorted(bucket_start, half))
-    _both(lambda: _launch(KE.sort_buckets, 1, [0, split, w_start, passes, packed, temp, cursors[0], packed, order]),
-          lambda: _launch(KE.sort_buckets, 1, [split, 1024, w_start, passes, packed, temp, cursors[1], packed, order]))
-    return packed, order
+    _both(lambda: _launch(KE.sort_buckets, 1, [0, split, w_start, *tail, cursors[0], *out]),
+          lambda: _launch(KE.sort_buckets, 1, [split, 1024, w_start, *tail, cursors[1], *out]))
+    return packed, order, sorted_words
 
 
 def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] | None:
@@ -148,7 +152,10 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
         return None
     tab = _tables()
     codes = wp.empty(n, dtype=wp.uint64, device=CPU)
-    record = wp.empty((n, 16), dtype=wp.uint16, device=CPU)
+    two_bytes = int(levels > 256)
+    words = wp.empty(n, dtype=wp.uint16, device=CPU)
+    record8 = wp.empty((n, 12) if not two_bytes else (1, 12), dtype=wp.uint8, device=CPU)
+    record16 = wp.empty((n, 12) if two_bytes else (1, 12), dtype=wp.uint16, device=CPU)
     row_histograms = wp.zeros((2, NUM_ROW_CONTEXTS), dtype=wp.int32, device=CPU)
     counters = wp.zeros((2, 4), dtype=wp.int32, device=CPU)
     depth = octree_levels(res)
@@ -157,7 +164,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     occ_words = np.ascontiguousarray(occ).view("<u8").reshape(n)
     common = [_wp(coords, wp.int64), _wp(occ_words, wp.uint64), _wp(split.view(np.uint8), wp.uint8),
               _wp(verts, wp.float32), wp.int64(res), levels, tab["spread"], tab["rows_per_case"], _predicted(levels),
-              codes, record]
+              codes, words, two_bytes, record8, record16]
     half = n // 2
     _both(lambda: _launch(KE.voxel_records, half, [0, *common, row_histograms[0], counters[0], key_shift,
                                                    top_histogram[0]]),
@@ -169,9 +176,9 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     code_array = codes.numpy()
     if 0 < half and code_array[half] <= code_array[half - 1]:
         unordered += 1
-    codes, order = _sort_by_code(codes, n, 3 * depth, unordered, top_histogram.numpy())
+    codes, order, words = _sort_by_code(codes, words, n, 3 * depth, unordered, top_histogram.numpy())
 
-    kept, k, two_bytes = rows - exc, P.digits_per_byte(levels), int(levels > 256)
+    kept, k = rows - exc, P.digits_per_byte(levels)
     row_cursor = wp.array(np.cumsum(row_histograms.numpy().sum(axis=0), dtype=np.int32)
                           - row_histograms.numpy().sum(axis=0), dtype=wp.int32, device=CPU)
     case = wp.empty(n, dtype=wp.uint8, device=CPU)
@@ -182,8 +189,9 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     row_totals = wp.zeros(2, dtype=wp.int32, device=CPU)
 
     def rows_pass():
-        _launch(KE.rows_pass_serial, 1, [n, order, record, tab["rows_per_case"], tab["crossing"], row_cursor, kept,
-                                         two_bytes, case, split8, split_bits, residuals, exception_rows, row_totals])
+        _launch(KE.rows_pass_serial, 1, [n, order, words, record8, record16, tab["rows_per_case"], tab["crossing"],
+                                         row_cursor, kept, two_bytes, case, split8, split_bits, residuals,
+                                         exception_rows, row_totals])
         if k == 1:
             return residuals.numpy()[:3 * kept * (1 + two_bytes)].tobytes()
         packed = wp.empty(-(-3 * kept // k), dtype=wp.uint8, device=CPU)
@@ -192,7 +200,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
         return packed.numpy().tobytes()
 
     offsets, (occupancy, octree, disagree, duplicates) = _both(rows_pass,
-                                                               lambda: _blocks(codes, order, record, n, depth))
+                                                               lambda: _blocks(codes, words, n, depth))
     if duplicates:
         raise CodecError(f"grid.coords contain {duplicates} duplicate voxel(s)")
     num_bits, stray = (int(v) for v in row_totals.numpy())
@@ -220,7 +228,7 @@ def _exceptions(exception_rows: np.ndarray, order: np.ndarray, coords: np.ndarra
     return exception_streams(rows, offsets)
 
 
-def _blocks(codes: wp.array, order: wp.array, record: wp.array, n: int,
+def _blocks(codes: wp.array, words: wp.array, n: int,
             depth: int) -> tuple[bytes, bytes, bool, int]:
     """The occupancy stream (empty where neighbours disagree on a shared corner: the caller stores the
     whole cases then), the octree stream, whether they disagree, and the number of duplicate codes."""
@@ -231,7 +239,7 @@ def _blocks(codes: wp.array, order: wp.array, record: wp.array, n: int,
     stored = wp.empty(n, dtype=wp.uint8, device=CPU)
     histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
     totals = wp.zeros(3, dtype=wp.int32, device=CPU)
-    _launch(KE.blocks_pass_serial, 1, [n, codes, order, record, tab["owned"], tab["transfer"], masks, parents, context,
+    _launch(KE.blocks_pass_serial, 1, [n, codes, words, tab["owned"], tab["transfer"], masks, parents, context,
                                        stored, histogram, totals])
     blocks, disagree, duplicates = (int(v) for v in totals.numpy())
     occupancy = b""

@@ -46,15 +46,17 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
                   split: wp.array2d(dtype=wp.uint8), verts: wp.array3d(dtype=wp.float32), res: wp.int64,
                   levels: int, spread: wp.array(dtype=wp.uint64), rows_per_case: wp.array(dtype=wp.int32),
                   predicted: wp.array3d(dtype=wp.int32), codes: wp.array(dtype=wp.uint64),
-                  record: wp.array2d(dtype=wp.uint16), histogram: wp.array(dtype=wp.int32),
+                  words: wp.array(dtype=wp.uint16), two_bytes: int, record8: wp.array2d(dtype=wp.uint8),
+                  record16: wp.array2d(dtype=wp.uint16), histogram: wp.array(dtype=wp.int32),
                   counters: wp.array(dtype=wp.int32), key_shift: int, top_histogram: wp.array(dtype=wp.int32)):
     """Per voxel (threads for voxels start, start + 1, ..., in input order, so every read is
     sequential; two launches share the voxels between two threads), corner occupancy as one word a
-    voxel (N,) (its 8 bytes 0/1): Morton code (N,) uint64 and
-    the record (N, 16) uint16 that the Morton pass gathers in one read: [3 g + k] for each of its
-    ``rows_per_case`` rows g the quantised offsets (``quantize.quantise``) folded against the case
-    prediction; [12] corner case (bit c = corner c) | split byte << 8 (bit a = axis a); [13] bit g
-    set for an exception row (an offset outside [0, 1] or not finite). histogram (1024,): rows by
+    voxel (N,) (its 8 bytes 0/1): Morton code (N,) uint64, the word (N,) uint16 corner case (bit c =
+    corner c) | split byte << 8 (bit a = axis a) | exceptions << 11 (bit g set for an exception row:
+    an offset outside [0, 1] or not finite), and the record (N, 12) that the Morton pass gathers:
+    [3 g + k] for each of its ``rows_per_case`` rows g the quantised offsets (``quantize.quantise``)
+    folded against the case prediction, in record8 (uint8: levels <= 256) or, with two_bytes,
+    record16 (uint16) (the other one unused). histogram (1024,): rows by
     context 4 case + g, exceptions left out; counters = (voxels outside [0, res), exception rows,
     rows, pairs (i - 1, i) with i > start whose codes are not strictly increasing) of these voxels;
     top_histogram (1024,): with key_shift >= 0, the histogram of the codes' top digit
@@ -84,7 +86,6 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
     for a in range(3):
         if split[i, a] != wp.uint8(0):
             s = s | (1 << a)
-    record[i, 12] = wp.uint16(c | (s << 8))
     count = rows_per_case[c]
     wp.atomic_add(counters, 2, count)
     scale = float(levels)
@@ -106,8 +107,12 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
         else:
             wp.atomic_add(histogram, 4 * c + g, 1)
             for k in range(3):
-                record[i, 3 * g + k] = wp.uint16(fold(qs[k], predicted[c, g, k], levels, half))
-    record[i, 13] = wp.uint16(exceptions)
+                value = fold(qs[k], predicted[c, g, k], levels, half)
+                if two_bytes != 0:
+                    record16[i, 3 * g + k] = wp.uint16(value)
+                else:
+                    record8[i, 3 * g + k] = wp.uint8(value)
+    words[i] = wp.uint16(c | (s << 8) | (exceptions << 11))
 
 
 @wp.kernel
@@ -145,11 +150,13 @@ def bucket_pass(lo: int, hi: int, shift: int, src: wp.array(dtype=wp.uint64), cu
 @wp.kernel
 def sort_buckets(first: int, last: int, bucket_start: wp.array(dtype=wp.int32), passes: int,
                  packed: wp.array(dtype=wp.uint64), temp: wp.array(dtype=wp.uint64), cursor: wp.array(dtype=wp.int32),
-                 codes_out: wp.array(dtype=wp.uint64), order: wp.array(dtype=wp.int32)):
+                 codes_out: wp.array(dtype=wp.uint64), order: wp.array(dtype=wp.int32),
+                 words: wp.array(dtype=wp.uint16), words_out: wp.array(dtype=wp.uint16)):
     """One thread, buckets first..last - 1 of ``sort_top_pass`` (bucket b: packed[bucket_start[b]:
     bucket_start[b + 1]], (1025,)), each sorted on its own (in cache) by the code bits below the top
     digit, ``passes`` (0 to 2) 10-bit digits, and unpacked to the sorted codes (N,) and their input
-    indices (N,) (codes_out may be packed itself: each word is read before its place is written).
+    indices (N,) (codes_out may be packed itself: each word is read before its place is written), and
+    ``voxel_records``' words (N,) gathered in that order to words_out (N,).
     Within a bucket the indices increase (a stable pass), so ordering ``code << 32 |
     index`` is the stable order: small buckets take an insertion sort of these words. temp (N,)
     scratch (may be the input codes, read by then); cursor (2048,) this thread's counters."""
@@ -187,12 +194,16 @@ def sort_buckets(first: int, last: int, bucket_start: wp.array(dtype=wp.int32), 
             for v in range(lo, hi):
                 x = temp[v]
                 codes_out[v] = x >> wp.uint64(32)
-                order[v] = int(x & wp.uint64(0xFFFFFFFF))
+                src = int(x & wp.uint64(0xFFFFFFFF))
+                order[v] = src
+                words_out[v] = words[src]
         else:
             for v in range(lo, hi):
                 x = packed[v]
                 codes_out[v] = x >> wp.uint64(32)
-                order[v] = int(x & wp.uint64(0xFFFFFFFF))
+                src = int(x & wp.uint64(0xFFFFFFFF))
+                order[v] = src
+                words_out[v] = words[src]
 
 
 @wp.kernel
@@ -211,14 +222,16 @@ def pack_digits(values: wp.array(dtype=wp.uint8), count: int, levels: int, k: in
 
 
 @wp.kernel
-def rows_pass_serial(n: int, order: wp.array(dtype=wp.int32), record: wp.array2d(dtype=wp.uint16),
+def rows_pass_serial(n: int, order: wp.array(dtype=wp.int32), words: wp.array(dtype=wp.uint16),
+                     record8: wp.array2d(dtype=wp.uint8), record16: wp.array2d(dtype=wp.uint16),
                      rows_per_case: wp.array(dtype=wp.int32), crossing: wp.array(dtype=wp.int32),
                      row_cursor: wp.array(dtype=wp.int32), kept: int, two_bytes: int,
                      cases: wp.array(dtype=wp.uint8), split8: wp.array(dtype=wp.uint8),
                      split_bits: wp.array(dtype=wp.uint8), residuals: wp.array(dtype=wp.uint8),
                      exception_rows: wp.array2d(dtype=wp.int32), totals: wp.array(dtype=wp.int32)):
-    """One thread over the voxels in Morton order (``order`` (N,) their input index, ``record``
-    (N, 16) from ``voxel_records``):
+    """One thread over the voxels in Morton order (``order`` (N,) their input index, ``words`` (N,)
+    from ``voxel_records`` in Morton order, the record (N, 12) in input order: record16 with
+    two_bytes, else record8):
 
     * case and split byte (N,) in Morton order; the crossing split bits packed 8 a byte into
       split_bits (zeroed, at least ceil(3 N / 8));
@@ -233,10 +246,9 @@ def rows_pass_serial(n: int, order: wp.array(dtype=wp.int32), record: wp.array2d
     r = int(0)
     e = int(0)
     for v in range(n):
-        src = order[v]
-        packed = int(record[src, 12])
+        packed = int(words[v])
         c = packed & 255
-        sv = packed >> 8
+        sv = (packed >> 8) & 7
         cases[v] = wp.uint8(c)
         split8[v] = wp.uint8(sv)
         cross = crossing[c]
@@ -247,7 +259,8 @@ def rows_pass_serial(n: int, order: wp.array(dtype=wp.int32), record: wp.array2d
                 if (sv >> a) & 1 != 0:
                     split_bits[bit >> 3] = split_bits[bit >> 3] | wp.uint8(1 << (bit & 7))
                 bit = bit + 1
-        em = int(record[src, 13])
+        em = packed >> 11
+        src = order[v]
         for g in range(rows_per_case[c]):
             if (em >> g) & 1 != 0:
                 exception_rows[e, 0] = r
@@ -258,26 +271,29 @@ def rows_pass_serial(n: int, order: wp.array(dtype=wp.int32), record: wp.array2d
                 ctx = 4 * c + g
                 p = row_cursor[ctx]
                 row_cursor[ctx] = p + 1
-                for k in range(3):
-                    value = int(record[src, 3 * g + k])
-                    j = k * kept + p
-                    residuals[j] = wp.uint8(value & 255)
-                    if two_bytes != 0:
+                if two_bytes != 0:
+                    for k in range(3):
+                        value = int(record16[src, 3 * g + k])
+                        j = k * kept + p
+                        residuals[j] = wp.uint8(value & 255)
                         residuals[3 * kept + j] = wp.uint8(value >> 8)
+                else:
+                    for k in range(3):
+                        residuals[k * kept + p] = record8[src, 3 * g + k]
             r = r + 1
     totals[0] = bit
     totals[1] = stray
 
 
 @wp.kernel
-def blocks_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array(dtype=wp.int32),
-                       record: wp.array2d(dtype=wp.uint16), owned: wp.array(dtype=wp.uint8),
+def blocks_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), words: wp.array(dtype=wp.uint16),
+                       owned: wp.array(dtype=wp.uint8),
                        transfer: wp.array3d(dtype=wp.uint8), masks: wp.array(dtype=wp.uint8),
                        parents: wp.array(dtype=wp.uint64), context: wp.array(dtype=wp.int32),
                        stored: wp.array(dtype=wp.uint8), block_histogram: wp.array(dtype=wp.int32),
                        totals: wp.array(dtype=wp.int32)):
     """One thread over the sorted codes (N,), block by block (runs of equal ``code >> 3``; cases from
-    ``record[order[v], 12]``): the octree's last level, one child mask and parent code per block
+    the low byte of ``words`` (N,), Morton order): the octree's last level, one child mask and parent code per block
     (masks, parents), and each voxel's block context ``8 mask + slot`` (N,), owned corner bits (N,)
     (``occupancy``) and their histogram (2048,); totals = (blocks, voxels disagreeing with an
     earlier voxel of their block on a shared corner, voxels with the code of the one before).
@@ -301,7 +317,7 @@ def blocks_pass_serial(n: int, codes: wp.array(dtype=wp.uint64), order: wp.array
         parents[nb] = parent
         nb = nb + 1
         for v in range(i, j):
-            cv = wp.uint8(int(record[order[v], 12]) & 255)
+            cv = wp.uint8(int(words[v]) & 255)
             slot = int(codes[v] & wp.uint64(7))
             bctx = 8 * m + slot
             own = cv & owned[bctx]
