@@ -72,8 +72,8 @@ def _wp(a: np.ndarray, dtype) -> wp.array:
     return wp.array(np.ascontiguousarray(a), dtype=dtype, device=CPU, copy=False)
 
 
-def _exclusive_scan(histogram: wp.array) -> wp.array:
-    h = histogram.numpy()
+def _exclusive_scan(histogram: wp.array | np.ndarray) -> wp.array:
+    h = histogram if isinstance(histogram, np.ndarray) else histogram.numpy()
     return wp.array(np.cumsum(h, dtype=np.int32) - h, dtype=wp.int32, device=CPU)
 
 
@@ -272,8 +272,8 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     ``dmc_file._check_counts`` has checked against the header (n >= 1); CodecError on any
     inconsistency, found before a kernel could index past an array."""
     tab = _tables()
-    coords, context, block_histogram = _decode_octree(np.frombuffer(streams[0], dtype=np.uint8), octree_levels(res),
-                                                      n, res)
+    w_masks, parents, parent_pos, block_histogram = _decode_octree(np.frombuffer(streams[0], dtype=np.uint8),
+                                                                   octree_levels(res), n)
     exc_rows, exc_offsets = read_exceptions(streams[4], streams[5], rows, exc)
     w_exc_rows = _wp(exc_rows.astype(np.int32), wp.int32) if exc else wp.zeros(1, dtype=wp.int32, device=CPU)
     case = wp.empty(n, dtype=wp.uint8, device=CPU)
@@ -282,11 +282,20 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     mid_histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
     totals = wp.zeros(6, dtype=wp.int32, device=CPU)
     mid = n // 2
-    _launch(KD.cases_serial, 1, [n, int(bool(flags & FLAG_RAW_OCCUPANCY)),
-                                 _wp(np.frombuffer(streams[1], dtype=np.uint8), wp.uint8), context,
-                                 _exclusive_scan(block_histogram), tab["owned"], tab["rank"], tab["transfer"],
-                                 tab["rows_per_case"], tab["crossing"], tab["popcount"], w_exc_rows, exc, stored, case,
-                                 row_histogram, mid, mid_histogram, totals])
+    coords = wp.empty((n, 3), dtype=wp.int64, device=CPU)
+    leaf_totals = wp.zeros(1, dtype=wp.int32, device=CPU)
+    nodes = parents.shape[0]
+    occupancy = np.frombuffer(streams[1], dtype=np.uint8)
+    # the leaves' coordinates on one thread, their corner cases on the other
+    _both(lambda: _launch(KD.octree_leaves_serial, 1, [w_masks, parent_pos, nodes, parents, res, coords, leaf_totals]),
+          lambda: _launch(KD.cases_serial, 1, [
+              nodes, w_masks, parent_pos, int(bool(flags & FLAG_RAW_OCCUPANCY)),
+              _wp(occupancy if occupancy.size else np.zeros(1, np.uint8), wp.uint8),
+              wp.empty(n, dtype=wp.uint8, device=CPU), _exclusive_scan(block_histogram), tab["owned"], tab["rank"],
+              tab["transfer"], tab["rows_per_case"], tab["crossing"], tab["popcount"], w_exc_rows, exc, stored, case,
+              row_histogram, mid, mid_histogram, totals]))
+    if int(leaf_totals.numpy()[0]):
+        raise CodecError(f"{int(leaf_totals.numpy()[0])} voxel coordinate(s) outside the grid of resolution {res}")
     foreign, implied_rows, num_bits, mid_rows, mid_exc, mid_bits = (int(v) for v in totals.numpy())
     if foreign:
         raise CodecError("occupancy bits stored for corners that another voxel of the block owns")
@@ -348,39 +357,36 @@ def _digit_table(levels: int) -> wp.array:
     return wp.array(np.ascontiguousarray(P._digit_table(levels)[0]), dtype=wp.uint8, device=CPU)
 
 
-def _decode_octree(masks: np.ndarray, depth: int, n: int, res: int) -> tuple[wp.array, wp.array, wp.array]:
-    """Leaves (N, 3) int64, their block contexts (N,) and the contexts' histogram (2048,) from the
-    octree stream, level by level; each level's size is checked before it is expanded
-    (``octree.decode_octree``)."""
+def _decode_octree(masks: np.ndarray, depth: int, n: int) -> tuple[wp.array, wp.array, int, np.ndarray]:
+    """The octree stream's masks (as a warp array), its last level's nodes (N', 3) int32 and the
+    position of their masks, and the histogram (2048,) of the leaves' block contexts, level by level;
+    each level's size is checked before it is expanded (``octree.decode_octree``), and the leaf count
+    against n."""
     tab = _tables()
     w_masks = _wp(masks, wp.uint8) if masks.size else wp.zeros(1, dtype=wp.uint8, device=CPU)
     xyz = wp.zeros((1, 3), dtype=wp.int32, device=CPU)
     totals = wp.zeros(2, dtype=wp.int32, device=CPU)
-    pos, nodes = 0, 1
+    histogram = wp.zeros(256, dtype=wp.int32, device=CPU)
+    pos, nodes, parent_pos = 0, 1, 0
     for level in range(depth):
         if pos + nodes > masks.shape[0]:
             raise CodecError(f"octree stream ends at level {level}: needs {pos + nodes} bytes, has {masks.shape[0]}")
-        _launch(KD.octree_count_serial, 1, [w_masks, pos, nodes, tab["popcount"], totals])
+        last = int(level == depth - 1)
+        _launch(KD.octree_count_serial, 1, [w_masks, pos, nodes, tab["popcount"], totals, last, histogram])
         children, empty = (int(v) for v in totals.numpy())
         if empty:
             raise CodecError(f"octree node without children at level {level}")
         if children > n:
             raise CodecError(f"octree level {level + 1} has {children} nodes, more than the {n} voxels")
-        if level < depth - 1:
+        if not last:
             child = wp.empty((children, 3), dtype=wp.int32, device=CPU)
             _launch(KD.octree_expand_serial, 1, [w_masks, pos, nodes, xyz, child])
             xyz = child
-        else:
-            coords = wp.empty((children, 3), dtype=wp.int64, device=CPU)
-            context = wp.empty(children, dtype=wp.int32, device=CPU)
-            histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
-            _launch(KD.octree_leaves_serial, 1, [w_masks, pos, nodes, xyz, res, coords, context, histogram, totals])
-            outside = int(totals.numpy()[0])
+        parent_pos = pos
         pos, nodes = pos + nodes, children
     if pos != masks.shape[0]:
         raise CodecError(f"octree stream has {masks.shape[0] - pos} trailing byte(s)")
     if nodes != n:
         raise CodecError(f"octree describes {nodes} voxels, the header says {n}")
-    if outside:
-        raise CodecError(f"{outside} voxel coordinate(s) outside the grid of resolution {res}")
-    return coords, context, histogram
+    slots = (np.arange(256)[:, None] >> np.arange(8)) & 1  # context 8 m + s: a child in slot s of mask m
+    return w_masks, xyz, parent_pos, (histogram.numpy()[:, None] * slots).reshape(-1).astype(np.int32)

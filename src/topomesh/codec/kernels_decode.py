@@ -19,8 +19,9 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.kernel
 def octree_count_serial(masks: wp.array(dtype=wp.uint8), start: int, n: int, popcount: wp.array(dtype=wp.int32),
-                        totals: wp.array(dtype=wp.int32)):
-    """One thread over masks[start:start + n]: totals = (children, empty masks)."""
+                        totals: wp.array(dtype=wp.int32), last: int, histogram: wp.array(dtype=wp.int32)):
+    """One thread over masks[start:start + n]: totals = (children, empty masks); with ``last``, the
+    masks' histogram (256,) (the octree's last level: its children's block contexts ``8 mask + slot``)."""
     children = int(0)
     empty = int(0)
     for i in range(n):
@@ -28,6 +29,8 @@ def octree_count_serial(masks: wp.array(dtype=wp.uint8), start: int, n: int, pop
         children = children + popcount[m]
         if m == 0:
             empty = empty + 1
+        if last != 0:
+            histogram[m] = histogram[m] + 1
     totals[0] = children
     totals[1] = empty
 
@@ -50,10 +53,9 @@ def octree_expand_serial(masks: wp.array(dtype=wp.uint8), start: int, n: int, xy
 
 @wp.kernel
 def octree_leaves_serial(masks: wp.array(dtype=wp.uint8), start: int, n: int, xyz: wp.array2d(dtype=wp.int32),
-                         res: int, coords: wp.array2d(dtype=wp.int64), context: wp.array(dtype=wp.int32),
-                         histogram: wp.array(dtype=wp.int32), totals: wp.array(dtype=wp.int32)):
-    """One thread: the last level's children as coords (N, 3) int64 and block context (N,)
-    ``8 mask + slot`` with its histogram (2048,); totals[0] = leaves with a coordinate >= res."""
+                         res: int, coords: wp.array2d(dtype=wp.int64), totals: wp.array(dtype=wp.int32)):
+    """One thread: the last level's children as coords (N, 3) int64; totals[0] = leaves with a
+    coordinate >= res. (Their block contexts: ``cases_serial``, beside it on the other thread.)"""
     c = int(0)
     outside = int(0)
     for i in range(n):
@@ -68,21 +70,22 @@ def octree_leaves_serial(masks: wp.array(dtype=wp.uint8), start: int, n: int, xy
                 coords[c, 0] = wp.int64(x)
                 coords[c, 1] = wp.int64(y)
                 coords[c, 2] = wp.int64(z)
-                context[c] = 8 * m + s
-                histogram[8 * m + s] = histogram[8 * m + s] + 1
                 c = c + 1
     totals[0] = outside
 
 
 @wp.kernel
-def cases_serial(n: int, raw: int, data: wp.array(dtype=wp.uint8), context: wp.array(dtype=wp.int32),
+def cases_serial(nodes: int, masks: wp.array(dtype=wp.uint8), start: int, raw: int, data: wp.array(dtype=wp.uint8),
+                 slots: wp.array(dtype=wp.uint8),
                  cursor: wp.array(dtype=wp.int32), owned: wp.array(dtype=wp.uint8), rank: wp.array(dtype=wp.int32),
                  transfer: wp.array3d(dtype=wp.uint8), rows_per_case: wp.array(dtype=wp.int32),
                  crossing: wp.array(dtype=wp.int32), popcount: wp.array(dtype=wp.int32),
                  exception_rows: wp.array(dtype=wp.int32), num_exceptions: int, stored: wp.array(dtype=wp.uint8),
                  cases: wp.array(dtype=wp.uint8), row_histogram: wp.array(dtype=wp.int32), mid: int,
                  mid_histogram: wp.array(dtype=wp.int32), totals: wp.array(dtype=wp.int32)):
-    """One thread, voxels in Morton order: the corner cases (N,), either the stream itself (raw) or
+    """One thread, voxels in Morton order, the children of the octree's last level (``nodes`` masks
+    from masks[start], N children; each one's block context ``8 mask + slot``, its slot noted in
+    slots (N,)): the corner cases (N,), either the stream itself (raw) or
     each voxel's owned bits from the context-grouped stream (N,) (``cursor`` (2048,) the exclusive
     scan of the block context histogram, consumed) with the shared corners copied from the earlier
     voxels of its block; then the histogram (1024,) of 4 case + group over the rows that are not
@@ -94,36 +97,41 @@ def cases_serial(n: int, raw: int, data: wp.array(dtype=wp.uint8), context: wp.a
     r = int(0)
     bits = int(0)
     e = int(0)
-    for i in range(n):
-        if i == mid:
-            for b in range(1024):
-                mid_histogram[b] = row_histogram[b]
-            totals[3] = r
-            totals[4] = e
-            totals[5] = bits
-        cv = data[i]
-        if raw == 0:
-            ctx = context[i]
-            p = cursor[ctx]
-            cursor[ctx] = p + 1
-            s = data[p]
-            stored[i] = s
-            if (s & ~owned[ctx]) != wp.uint8(0):
-                foreign = foreign + 1
-            slot = ctx & 7
-            cv = s
-            for lag in range(1, rank[ctx] + 1):
-                t = i - lag
-                cv = cv | transfer[context[t] & 7, slot, int(stored[t])]
-        cases[i] = cv
-        c = int(cv)
-        for g in range(rows_per_case[c]):
-            if e < num_exceptions and exception_rows[e] == r:
-                e = e + 1
-            else:
-                row_histogram[4 * c + g] = row_histogram[4 * c + g] + 1
-            r = r + 1
-        bits = bits + popcount[crossing[c]]
+    i = int(0)
+    for node in range(nodes):
+        m = int(masks[start + node])
+        for slot in range(8):
+            if (m >> slot) & 1 != 0:
+                if i == mid:
+                    for b in range(1024):
+                        mid_histogram[b] = row_histogram[b]
+                    totals[3] = r
+                    totals[4] = e
+                    totals[5] = bits
+                cv = data[i]
+                if raw == 0:
+                    ctx = 8 * m + slot
+                    slots[i] = wp.uint8(slot)
+                    p = cursor[ctx]
+                    cursor[ctx] = p + 1
+                    s = data[p]
+                    stored[i] = s
+                    if (s & ~owned[ctx]) != wp.uint8(0):
+                        foreign = foreign + 1
+                    cv = s
+                    for lag in range(1, rank[ctx] + 1):
+                        t = i - lag
+                        cv = cv | transfer[int(slots[t]), slot, int(stored[t])]
+                cases[i] = cv
+                c = int(cv)
+                for g in range(rows_per_case[c]):
+                    if e < num_exceptions and exception_rows[e] == r:
+                        e = e + 1
+                    else:
+                        row_histogram[4 * c + g] = row_histogram[4 * c + g] + 1
+                    r = r + 1
+                bits = bits + popcount[crossing[c]]
+                i = i + 1
     totals[0] = foreign
     totals[1] = r
     totals[2] = bits
