@@ -53,7 +53,12 @@ def _tables() -> dict[str, wp.array]:
     for bit in range(10):
         spread |= ((np.arange(1024, dtype=np.uint64) >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit)
     expand = (((np.arange(256)[:, None] >> np.arange(8)) & 1).astype(np.uint8)).view("<u8").reshape(256)
-    host = {"spread": spread, "expand": expand, "rows_per_case": Q.ROWS_PER_CASE.astype(np.int32),
+    compact = np.zeros(64, dtype=np.int32)  # split byte s: the bits of crossing mask m moved down, at 8 m + s
+    for m in range(8):
+        axes = [a for a in range(3) if m >> a & 1]
+        for sv in range(8):
+            compact[8 * m + sv] = sum((sv >> a & 1) << j for j, a in enumerate(axes))
+    host = {"compact": compact, "spread": spread, "expand": expand, "rows_per_case": Q.ROWS_PER_CASE.astype(np.int32),
             "crossing": crossing.astype(np.int32),
             "popcount": np.array([bin(i).count("1") for i in range(256)], dtype=np.int32),
             "owned": owned, "rank": rank.astype(np.int32), "transfer": np.ascontiguousarray(transfer)}
@@ -188,10 +193,11 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     exception_rows = wp.empty((exc, 3), dtype=wp.int32, device=CPU)
     row_totals = wp.zeros(2, dtype=wp.int32, device=CPU)
 
-    def rows_pass():
-        _launch(KE.rows_pass_serial, 1, [n, order, words, record8, record16, tab["rows_per_case"], tab["crossing"],
-                                         row_cursor, kept, two_bytes, case, split8, split_bits, residuals,
-                                         exception_rows, row_totals])
+    def rows_pass():  # beside _blocks: about as long
+        _launch(KE.split_pass_serial, 1, [n, words, tab["crossing"], tab["compact"], tab["popcount"], case, split8,
+                                          split_bits, row_totals])
+        _launch(KE.rows_pass_serial, 1, [n, order, words, record8, record16, tab["rows_per_case"], row_cursor, kept,
+                                         two_bytes, residuals, exception_rows])
         if k == 1:
             return residuals.numpy()[:3 * kept * (1 + two_bytes)].tobytes()
         packed = wp.empty(-(-3 * kept // k), dtype=wp.uint8, device=CPU)
@@ -199,8 +205,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
             _launch(KE.pack_digits, packed.shape[0], [residuals, 3 * kept, levels, k, packed])
         return packed.numpy().tobytes()
 
-    offsets, (occupancy, octree, disagree, duplicates) = _both(rows_pass,
-                                                               lambda: _blocks(codes, words, n, depth))
+    offsets, (occupancy, octree, disagree, duplicates) = _both(rows_pass, lambda: _blocks(codes, words, n, depth))
     if duplicates:
         raise CodecError(f"grid.coords contain {duplicates} duplicate voxel(s)")
     num_bits, stray = (int(v) for v in row_totals.numpy())

@@ -224,41 +224,24 @@ def pack_digits(values: wp.array(dtype=wp.uint8), count: int, levels: int, k: in
 @wp.kernel
 def rows_pass_serial(n: int, order: wp.array(dtype=wp.int32), words: wp.array(dtype=wp.uint16),
                      record8: wp.array2d(dtype=wp.uint8), record16: wp.array2d(dtype=wp.uint16),
-                     rows_per_case: wp.array(dtype=wp.int32), crossing: wp.array(dtype=wp.int32),
-                     row_cursor: wp.array(dtype=wp.int32), kept: int, two_bytes: int,
-                     cases: wp.array(dtype=wp.uint8), split8: wp.array(dtype=wp.uint8),
-                     split_bits: wp.array(dtype=wp.uint8), residuals: wp.array(dtype=wp.uint8),
-                     exception_rows: wp.array2d(dtype=wp.int32), totals: wp.array(dtype=wp.int32)):
+                     rows_per_case: wp.array(dtype=wp.int32), row_cursor: wp.array(dtype=wp.int32),
+                     kept: int, two_bytes: int,
+                     residuals: wp.array(dtype=wp.uint8), exception_rows: wp.array2d(dtype=wp.int32)):
     """One thread over the voxels in Morton order (``order`` (N,) their input index, ``words`` (N,)
     from ``voxel_records`` in Morton order, the record (N, 12) in input order: record16 with
     two_bytes, else record8):
 
-    * case and split byte (N,) in Morton order; the crossing split bits packed 8 a byte into
-      split_bits (zeroed, at least ceil(3 N / 8));
     * each kept row's folded residuals, stably grouped by context (``row_cursor`` (1024,) the
       exclusive scan of ``voxel_records``' histogram, consumed), component-major: value j = k M + p
       at residuals[j] (low byte) and, with two_bytes, residuals[3 M + j] (high byte), M = kept;
-    * each exception row as (row id, Morton voxel index, group) in exception_rows (E, 3), row order;
+    * each exception row as (row id, Morton voxel index, group) in exception_rows (E, 3), row order.
 
-    totals = (crossing split bits, voxels with a split bit on a non-crossing edge)."""
-    bit = int(0)
-    stray = int(0)
+    (The case and split streams: ``split_pass_serial``, on the other thread.)"""
     r = int(0)
     e = int(0)
     for v in range(n):
         packed = int(words[v])
         c = packed & 255
-        sv = (packed >> 8) & 7
-        cases[v] = wp.uint8(c)
-        split8[v] = wp.uint8(sv)
-        cross = crossing[c]
-        if (sv & ~cross) != 0:
-            stray = stray + 1
-        for a in range(3):
-            if (cross >> a) & 1 != 0:
-                if (sv >> a) & 1 != 0:
-                    split_bits[bit >> 3] = split_bits[bit >> 3] | wp.uint8(1 << (bit & 7))
-                bit = bit + 1
         em = packed >> 11
         src = order[v]
         for g in range(rows_per_case[c]):
@@ -281,7 +264,41 @@ def rows_pass_serial(n: int, order: wp.array(dtype=wp.int32), words: wp.array(dt
                     for k in range(3):
                         residuals[k * kept + p] = record8[src, 3 * g + k]
             r = r + 1
-    totals[0] = bit
+
+
+@wp.kernel
+def split_pass_serial(n: int, words: wp.array(dtype=wp.uint16), crossing: wp.array(dtype=wp.int32),
+                      compact: wp.array(dtype=wp.int32), popcount: wp.array(dtype=wp.int32),
+                      cases: wp.array(dtype=wp.uint8), split8: wp.array(dtype=wp.uint8),
+                      split_bits: wp.array(dtype=wp.uint8), totals: wp.array(dtype=wp.int32)):
+    """One thread over the words (N,) of ``voxel_records`` in Morton order: case and split byte (N,);
+    the crossing split bits packed 8 a byte, first bit lowest, into split_bits (zeroed, at least
+    ceil(3 N / 8)) (``compact`` (64,): for 8 crossing mask + split byte, the split bits of the
+    crossing axes moved down together); totals = (crossing split bits, voxels with a split bit on a
+    non-crossing edge)."""
+    stray = int(0)
+    acc = int(0)  # the bits not yet written, lowest first
+    held = int(0)
+    out = int(0)
+    for v in range(n):
+        packed = int(words[v])
+        c = packed & 255
+        sv = (packed >> 8) & 7
+        cases[v] = wp.uint8(c)
+        split8[v] = wp.uint8(sv)
+        cross = crossing[c]
+        if (sv & ~cross) != 0:
+            stray = stray + 1
+        acc = acc | (compact[8 * cross + sv] << held)
+        held = held + popcount[cross]
+        if held >= 8:
+            split_bits[out] = wp.uint8(acc & 255)
+            out = out + 1
+            acc = acc >> 8
+            held = held - 8
+    if held > 0:
+        split_bits[out] = wp.uint8(acc & 255)
+    totals[0] = 8 * out + held
     totals[1] = stray
 
 
