@@ -82,10 +82,8 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
         top_histogram[digit] = top_histogram[digit] + 1
     # the 8 corner bytes (0/1) as one little-endian word: a multiply gathers their low bits into the top byte
     c = int((occ[i] * wp.uint64(0x0102040810204080)) >> wp.uint64(56))
-    s = int(0)
-    for a in range(3):
-        if split[i, a] != wp.uint8(0):
-            s = s | (1 << a)
+    # no branch on the split bits (random along a surface: a branch a bit is mispredicted half the time)
+    s = wp.min(int(split[i, 0]), 1) | (wp.min(int(split[i, 1]), 1) << 1) | (wp.min(int(split[i, 2]), 1) << 2)
     count = rows_per_case[c]
     wp.atomic_add(counters, 2, count)
     scale = float(levels)
