@@ -58,8 +58,13 @@ def _tables() -> dict[str, wp.array]:
         axes = [a for a in range(3) if m >> a & 1]
         for sv in range(8):
             compact[8 * m + sv] = sum((sv >> a & 1) << j for j, a in enumerate(axes))
-    host = {"compact": compact, "spread": spread, "expand": expand, "rows_per_case": Q.ROWS_PER_CASE.astype(np.int32),
-            "crossing": crossing.astype(np.int32),
+    deposit = np.zeros(64, dtype=np.int32)  # the inverse: the low bits of b on the axes of m, at 8 m + b
+    for m in range(8):
+        axes = [a for a in range(3) if m >> a & 1]
+        for b in range(8):
+            deposit[8 * m + b] = sum((b >> j & 1) << a for j, a in enumerate(axes))
+    host = {"compact": compact, "deposit": deposit, "spread": spread, "expand": expand,
+            "rows_per_case": Q.ROWS_PER_CASE.astype(np.int32), "crossing": crossing.astype(np.int32),
             "popcount": np.array([bin(i).count("1") for i in range(256)], dtype=np.int32),
             "owned": owned, "rank": rank.astype(np.int32), "transfer": np.ascontiguousarray(transfer)}
     for module in (KE, KD):  # loaded here, once, not by two threads racing at their first launch
@@ -70,6 +75,12 @@ def _tables() -> dict[str, wp.array]:
 @functools.cache
 def _predicted(levels: int) -> wp.array:
     return wp.array(np.ascontiguousarray(Q._predicted_table(levels)), dtype=wp.int32, device=CPU)
+
+
+@functools.cache
+def _dequantised(levels: int) -> wp.array:
+    """The float32 offset (q + 0.5) / levels of each level q (``quantize.dequantise``)."""
+    return wp.array(Q.dequantise(np.arange(levels), levels), dtype=wp.float32, device=CPU)
 
 
 def _wp(a: np.ndarray, dtype) -> wp.array:
@@ -321,9 +332,10 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     beyond = wp.zeros(1, dtype=wp.int32, device=CPU)
     cursor = np.cumsum(row_histogram.numpy(), dtype=np.int32) - row_histogram.numpy()
     common = [case, coords, tab["rows_per_case"], w_exc_rows, exc, _wp(exc_offsets.reshape(exc, 3), wp.float32)]
-    rest = [data, kept, levels, int(levels > 256), _predicted(levels),
+    rest = [data, kept, levels, int(levels > 256), _predicted(levels), _dequantised(levels),
             _wp(split_stream if split_stream.size else np.zeros(1, np.uint8), wp.uint8),
-            int(bool(flags & FLAG_ALL_SPLIT_BITS)), tab["crossing"], tab["expand"],
+            int(bool(flags & FLAG_ALL_SPLIT_BITS)), tab["crossing"], tab["expand"], tab["deposit"], tab["popcount"],
+            max(split_stream.size, 1) - 1,
             _wp(occ.view("<u8").reshape(n), wp.uint64), _wp(split, wp.uint8), _wp(verts, wp.float32), beyond]
     # the two halves on two threads, the second starting from the state cases_serial noted at voxel mid
     first, second = _wp(cursor, wp.int32), _wp(cursor + mid_histogram.numpy(), wp.int32)  # both consumed

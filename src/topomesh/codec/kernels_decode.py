@@ -156,23 +156,27 @@ def voxels_serial(start: int, end: int, r0: int, e0: int, bit0: int, cases: wp.a
                   rows_per_case: wp.array(dtype=wp.int32), exception_rows: wp.array(dtype=wp.int32),
                   num_exceptions: int, exception_offsets: wp.array2d(dtype=wp.float32),
                   cursor: wp.array(dtype=wp.int32), data: wp.array(dtype=wp.uint8), kept: int, levels: int,
-                  two_bytes: int, predicted: wp.array3d(dtype=wp.int32), split_stream: wp.array(dtype=wp.uint8),
+                  two_bytes: int, predicted: wp.array3d(dtype=wp.int32), dequantised: wp.array(dtype=wp.float32),
+                  split_stream: wp.array(dtype=wp.uint8),
                   all_split: int, crossing: wp.array(dtype=wp.int32), expand: wp.array(dtype=wp.uint64),
+                  deposit: wp.array(dtype=wp.int32), popcount: wp.array(dtype=wp.int32), last_byte: int,
                   occ: wp.array(dtype=wp.uint64),
                   split: wp.array2d(dtype=wp.uint8), verts: wp.array3d(dtype=wp.float32),
                   beyond: wp.array(dtype=wp.int32)):
     """One thread, voxels start..end - 1 in Morton order (r0, e0, bit0: the rows, exceptions and
     crossing split bits before voxel start): corner occupancy (N,) as words of 8 bytes 0/1 (``expand``
     (256,) the word of each case), split bits (N, 3) as 0/1 bytes, and the dual vertices (N, 4, 3)
-    float32, ``coords + (q + 0.5) / levels`` (as ``quantize.dequantise`` rounds it) or ``coords`` +
-    the exact exception offset (E, 3), 0 beyond the voxel's rows. ``data``: the kept rows' folded
+    float32, ``coords + (q + 0.5) / levels`` (as ``quantize.dequantise`` rounds it: ``dequantised``
+    (levels,) float32 of q) or ``coords`` +
+    the exact exception offset (E, 3), 0 beyond the voxel's rows. The crossing split bits: the next
+    popcount(m) bits of split_stream (last index ``last_byte``) put on the crossing axes m by
+    ``deposit`` (64,) at 8 m + the next 3 bits. ``data``: the kept rows' folded
     residuals, grouped by row context (``cursor`` (1024,) the exclusive scan of ``cases_serial``'s
     histogram, consumed), component-major (3 M bytes, or with two_bytes a low and a high plane of
     3 M each); beyond[0] = 1 if one is >= levels."""
     r = r0
     e = e0
     bit = bit0
-    step = wp.float64(1.0) / wp.float64(levels)
     for i in range(start, end):
         c = int(cases[i])
         occ[i] = expand[c]
@@ -182,12 +186,12 @@ def voxels_serial(start: int, end: int, r0: int, e0: int, bit0: int, cases: wp.a
                 split[i, a] = wp.uint8((sv >> a) & 1)
         else:
             m = crossing[c]
+            byte = wp.min(bit >> 3, last_byte)  # past the end only where m takes no bit
+            word = int(split_stream[byte]) | (int(split_stream[wp.min(byte + 1, last_byte)]) << 8)
+            sv = deposit[8 * m + ((word >> (bit & 7)) & 7)]
+            bit = bit + popcount[m]
             for a in range(3):
-                v = int(0)
-                if (m >> a) & 1 != 0:
-                    v = (int(split_stream[bit >> 3]) >> (bit & 7)) & 1
-                    bit = bit + 1
-                split[i, a] = wp.uint8(v)
+                split[i, a] = wp.uint8((sv >> a) & 1)
         corner = wp.vec3(float(coords[i, 0]), float(coords[i, 1]), float(coords[i, 2]))
         count = rows_per_case[c]
         for g in range(4):
@@ -211,9 +215,7 @@ def voxels_serial(start: int, end: int, r0: int, e0: int, bit0: int, cases: wp.a
                     if z >= levels:
                         beyond[0] = 1
                     q = predicted[c, g, a] + ((z >> 1) ^ (-(z & 1)))  # in [-L/2, 3L/2) for z < L
-                    if q < 0:
-                        q = q + levels
-                    elif q >= levels:
-                        q = q - levels
-                    verts[i, g, a] = corner[a] + wp.float32((wp.float64(q) + wp.float64(0.5)) * step)
+                    # selects, not branches: the residuals' signs are random
+                    q = q + wp.where(q < 0, levels, 0) - wp.where(q >= levels, levels, 0)
+                    verts[i, g, a] = corner[a] + dequantised[q]
                 r = r + 1
