@@ -60,13 +60,12 @@ def test_damaged_files_get_the_reference_verdict(seeds, which, ops):
 @pytest.mark.gpu
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 def test_cuda_decode_matches_the_cpu_one():
-    for name in ("torus", "outside_cell", "random_all_split_bits"):
+    for name in sorted(GRIDS):
         grid = GRIDS[name]()
-        for levels in (5, 300, 1 << 16):
+        for levels in (2, 5, 17, 300, 1 << 16):
             data = encode(grid, offset_levels=levels, engine="numpy")
             back = decode(data, device="cuda")  # auto: torch for a CUDA device
             assert back.verts.is_cuda and back.coords.is_cuda
             assert_same_grid(DMCGrid(back.res, back.coords.cpu(), back.corner_occ.cpu(), back.verts.cpu(),
                                      back.split_bits.cpu(), back.origin, back.voxel_size),
                              decode(data, engine="torch"))
-    assert decode(encode(shape_grid("box", res=9), 6), device="cuda", engine="torch").num_voxels > 0

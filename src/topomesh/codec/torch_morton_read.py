@@ -3,12 +3,14 @@
 (``layout_morton.read`` + ``records.grid_from_records``), bit for bit.
 
 The six raw streams are copied to the device once, in one buffer. Then every pass is a whole-tensor
-op: the octree's level sizes by a scalar recurrence on prefix sums of the child counts, each level
-expanded by a scatter of its set bits, the corner cases by one gather per lag 1..7, the context
-grouping of occupancy and residuals by stable sorts. The host waits twice: once for the octree's
-level sizes (needed to allocate the levels; each checked against N before its level is expanded),
-once for every other check of the streams (row count, split bits, exceptions, residual range),
-fetched together and raised in the reference's order before any index they guard is used.
+op (int64 and smaller: no uint64, which CUDA tensors lack): the octree's level starts as iterates of
+a prefix sum of child counts, each level expanded by repeating every node its popcount times, the
+corner cases by one gather over the 7 lags, the context grouping of occupancy and residuals by
+stable sorts, the vertices dequantised in float64 and rounded to float32 as ``quantize.dequantise``
+does. The host waits twice: once for the octree's level sizes (needed to allocate the levels; each
+checked against N before its level is expanded), once for every other check of the streams
+(coordinates, owned corners, row count, split bits, exceptions, residual range), fetched together
+and raised in the reference's order, with its messages, before any index they guard is used.
 """
 
 from __future__ import annotations
@@ -43,9 +45,10 @@ def _tables(device: torch.device) -> dict[str, torch.Tensor]:
     for m in range(256):
         present = np.flatnonzero(bits[m])
         nth_slot[m, :present.size] = present
-    slot_xyz = np.stack(((slot >> 2) & 1, (slot >> 1) & 1, slot & 1), axis=1).astype(np.int64)  # x most significant
+    slot_code = ((slot >> 2) & 1) << 42 | ((slot >> 1) & 1) << 21 | (slot & 1)  # x most significant, packed
     host = {"popcount": bits.sum(axis=1).astype(np.int64), "bits": bits, "bits3": bits[:, :3],
-            "nth_slot": nth_slot.reshape(-1), "slot_xyz": slot_xyz,
+            "nth_slot": nth_slot.reshape(-1), "slot_code": slot_code[nth_slot].reshape(-1),
+            "lags": np.arange(1, 8)[:, None],
             "owned": owned, "rank": rank.astype(np.int64), "transfer": transfer_flat,
             "rows_per_case": Q.ROWS_PER_CASE.astype(np.int64), "crossing": Q.CORNER0_CROSSING}
     return {k: torch.from_numpy(np.ascontiguousarray(v)).to(device) for k, v in host.items()}
@@ -71,98 +74,111 @@ def _gather(table: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
 
 def _upload(streams: list[bytes], device: torch.device) -> list[torch.Tensor]:
     """The streams as (len,) uint8 views of one device buffer, each starting at a multiple of 16 bytes
-    (so that the exception offsets can be viewed as float32): one host copy, one transfer."""
+    (so that the exception offsets can be viewed as float32): one host copy, one transfer (from pinned
+    memory for CUDA, so that it runs while the first kernels are queued)."""
     starts, total = [], 0
     for s in streams:
         starts.append(total)
         total += -(-len(s) // 16) * 16
-    buf = bytearray(max(total, 1))
-    for s, o in zip(streams, starts, strict=True):
-        buf[o:o + len(s)] = s
-    flat = torch.frombuffer(buf, dtype=torch.uint8).to(device)
+    if device.type == "cuda":
+        host = torch.empty(max(total, 1), dtype=torch.uint8, pin_memory=True)  # cached by torch's host allocator
+        view = host.numpy()
+        for s, o in zip(streams, starts, strict=True):
+            view[o:o + len(s)] = np.frombuffer(s, dtype=np.uint8)
+        flat = host.to(device, non_blocking=True)
+    else:
+        buf = bytearray(max(total, 1))
+        for s, o in zip(streams, starts, strict=True):
+            buf[o:o + len(s)] = s
+        flat = torch.frombuffer(buf, dtype=torch.uint8).to(device)
     return [flat[o:o + len(s)] for s, o in zip(streams, starts, strict=True)]
 
 
 def _level_sizes(masks: torch.Tensor, depth: int, n: int, tab: dict) -> tuple[list[int], torch.Tensor]:
     """Nodes per octree level (depth + 1,), root first, leaves last, from the masks stream (M,) uint8,
-    and the prefix sums (M + 1,) of the masks' child counts; CodecError as ``octree.decode_octree``.
-    A level's start and size follow from the previous one and prefix sums of the child counts and
-    empty masks, so the whole recurrence runs on the device and the host fetches it once (what follows
-    a damaged level is garbage that is never used)."""
+    and the masks' child counts and their exclusive prefix sums P (2, M); CodecError as
+    ``octree.decode_octree``, with its messages.
+
+    Every node but the root is a child, so the levels before l + 1 hold 1 + P[pos_l] nodes: the
+    level starts are the iterates pos_{l+1} = 1 + P[pos_l] from pos_0 = 0, one gather each on the
+    device (clamped to M + 1, past which the stream has ended), fetched by the host once."""
     m = masks.shape[0]
     if m == 0:
         raise CodecError("octree stream ends at level 0: needs 1 bytes, has 0")
-    counts = torch.stack((_gather(tab["popcount"], masks.long()), (masks == 0).long()), dim=1)  # (M, 2)
-    prefix = torch.cat((counts.new_zeros(1, 2), torch.cumsum(counts, dim=0)))  # (M + 1, 2)
-    pos = torch.zeros((), dtype=torch.int64, device=masks.device)
-    nodes = torch.ones_like(pos)
-    stats = []
-    for _ in range(depth):
-        end = pos + nodes
-        span = prefix[end.clamp(max=m)] - prefix[pos.clamp(max=m)]  # (children, empty masks)
-        stats += [nodes, span[0], span[1]]
-        pos, nodes = end, span[0]
-    host = torch.stack(stats).tolist()
-    sizes, pos = [1], 0
+    popcount = _gather(tab["popcount"], masks.long())
+    # inclusive scans, one 1-d scan each (on CUDA a scan along a dim of a 2-d tensor is far slower)
+    children = torch.cumsum(popcount, dim=0)
+    empty = torch.cumsum(masks == 0, dim=0)
+    step = torch.cat((torch.ones(1, dtype=torch.int64, device=masks.device), children + 1)).clamp_(max=m + 1)
+    step = torch.cat((step, step.new_full((1,), m + 1)))  # (M + 2,): 1 + P[b], and M + 1 stays
+    starts = [torch.zeros(1, dtype=torch.int64, device=masks.device)]
+    for _ in range(depth + 1):
+        starts.append(_gather(step, starts[-1]))
+    starts = torch.cat(starts)  # (depth + 2,)
+    at = starts.clamp(max=m) - 1  # P and the empty count before each start (exact up to the first failed check)
+    before = torch.stack((children, empty)).index_select(1, at.clamp(min=0)) * (at >= 0)
+    host = torch.cat((starts, (before[:, 1:] - before[:, :-1]).reshape(-1))).tolist()
+    pos, count, empties = host[:depth + 2], host[depth + 2:2 * depth + 3], host[2 * depth + 3:]
+    sizes = [1]
     for level in range(depth):
-        nodes, children, empty = host[3 * level:3 * level + 3]
-        if pos + nodes > m:
-            raise CodecError(f"octree stream ends at level {level}: needs {pos + nodes} bytes, has {m}")
-        if empty:
+        if pos[level + 1] > m:  # clamped: the level needs its start plus its nodes
+            raise CodecError(f"octree stream ends at level {level}: needs {pos[level] + sizes[level]} bytes, has {m}")
+        if empties[level]:
             raise CodecError(f"octree node without children at level {level}")
-        if children > n:
-            raise CodecError(f"octree level {level + 1} has {children} nodes, more than the {n} voxels")
-        pos += nodes
-        sizes.append(children)
-    if pos != m:
-        raise CodecError(f"octree stream has {m - pos} trailing byte(s)")
+        if count[level] > n:
+            raise CodecError(f"octree level {level + 1} has {count[level]} nodes, more than the {n} voxels")
+        sizes.append(count[level])
+    if pos[depth] != m:
+        raise CodecError(f"octree stream has {m - pos[depth]} trailing byte(s)")
     if sizes[-1] != n:
         raise CodecError(f"octree describes {sizes[-1]} voxels, the header says {n}")
-    return sizes, prefix[:, 0].contiguous()
+    return sizes, torch.stack((popcount, children - popcount))
 
 
 def _decode_octree(masks: torch.Tensor, depth: int, n: int, tab: dict) -> tuple[torch.Tensor, torch.Tensor]:
     """Leaves (N, 3) int64 in Morton order and their block contexts ``8 mask + slot`` (N,) int64.
 
     Level by level, the children of K nodes (count of them, already checked): each node repeated
-    its popcount times (the Morton order: node-major, slots increasing), child j of a node taking
-    the j-th set bit of its mask (a table by ``8 mask + j``)."""
-    sizes, prefix = _level_sizes(masks, depth, n, tab)
+    its popcount times (the Morton order: node-major, slots increasing), the child of global index c
+    (over the whole stream) being the j = c - prefix[parent]-th set bit of its parent's mask, looked up
+    by ``8 mask + j``. Coordinates are packed ``x << 42 | y << 21 | z`` (< 2**20 each), so that one
+    shift makes room for the child's bits on all three axes."""
+    sizes, (popcount, prefix) = _level_sizes(masks, depth, n, tab)
     device = masks.device
-    xyz = torch.zeros((1, 3), dtype=torch.int64, device=device)
-    pos = 0
+    lookup = (masks.long() << 3) - prefix  # 8 mask - children before the byte: + c gives 8 mask + j
+    xyz = torch.zeros(1, dtype=torch.int64, device=device)
+    pos = before = 0  # first byte of the level, children of the bytes before it
     for level in range(depth):
         k, count = sizes[level], sizes[level + 1]
-        first = prefix[pos:pos + k]  # children before each node, plus those before the level
-        node = torch.repeat_interleave(torch.arange(k, device=device), first.diff(append=prefix[pos + k:pos + k + 1]),
-                                       output_size=count)
-        level_masks = _gather(masks[pos:pos + k], node).long()
-        rank = torch.arange(count, device=device) + prefix[pos] - _gather(first, node)
-        slot = _gather(tab["nth_slot"], (level_masks << 3) | rank)
-        xyz = (_gather(xyz, node) << 1) | _gather(tab["slot_xyz"], slot)
-        pos += k
-    return xyz, (level_masks << 3) | slot
+        node = torch.repeat_interleave(popcount[pos:pos + k], output_size=count)  # (count,) parent in [0, k)
+        idx = _gather(lookup[pos:pos + k], node) + torch.arange(before, before + count, device=device)
+        xyz = (_gather(xyz, node) << 1) | _gather(tab["slot_code"], idx)
+        pos, before = pos + k, before + count
+    coords = torch.stack(((xyz >> 42) & 0x1FFFFF, (xyz >> 21) & 0x1FFFFF, xyz & 0x1FFFFF), dim=1)
+    return coords, (idx & ~7) | _gather(tab["nth_slot"], idx)
 
 
 def _cases(data: torch.Tensor, context: torch.Tensor, tab: dict) -> tuple[torch.Tensor, torch.Tensor]:
     """Corner cases (N,) uint8 from the context-grouped occupancy stream (N,) (``occupancy.decode_occupancy``),
-    and whether a voxel stores bits of corners it does not own (0-d bool)."""
+    and whether a voxel stores bits of corners it does not own (0-d bool).
+
+    A voxel's other corners are copied from the voxels up to 7 places back in its block (blocks are
+    contiguous in Morton order; a voxel of rank r in its block has r of them), all 7 lags in one
+    gather. Each corner has one owner, so the copied bit sets are disjoint, and their OR a sum (on a
+    stream with foreign bits the sum may carry, but that stream is refused before the cases are used)."""
     n = context.shape[0]
+    device = context.device
     order = torch.sort(context.to(torch.int16), stable=True).indices
     stored = torch.empty_like(data)
     stored.index_copy_(0, order, data)
     foreign = (stored & ~_gather(tab["owned"], context)).any()
     slot = context & 7
-    rank = _gather(tab["rank"], context)
     src_part = (slot << 11) | stored.long()  # transfer[t, s, b] at 2048 t + 256 s + b
-    dst_part = slot << 8
-    case = stored.clone()
-    spare = tab["transfer"].shape[0] - 1
-    for lag in range(1, min(8, n)):
-        # a voxel of rank >= lag has the voxel `lag` places back in its block (blocks are contiguous)
-        idx = torch.where(rank[lag:] >= lag, src_part[:-lag] + dst_part[lag:], spare)
-        case[lag:] |= _gather(tab["transfer"], idx)
-    return case, foreign
+    lag = tab["lags"]  # (7, 1): 1..7
+    src = _gather(src_part, (torch.arange(n, device=device) - lag).clamp_(min=0))  # (7, N)
+    has_src = _gather(tab["rank"], context) >= lag  # (7, N)
+    idx = torch.where(has_src, src + (slot << 8), tab["transfer"].shape[0] - 1)  # the spare entry holds 0
+    return (stored + _gather(tab["transfer"], idx).sum(dim=0, dtype=torch.uint8)), foreign
 
 
 def _residuals(data: torch.Tensor, count: int, levels: int, stats: list) -> torch.Tensor:
@@ -208,6 +224,8 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     """The DMCGrid on ``device`` of the Morton layout's 6 raw streams, whose sizes ``dmc_file._check_counts``
     has checked against the header (n >= 1); CodecError on any inconsistency, as the numpy reference."""
     device = torch.device(device)
+    if device.type == "cuda" and device.index is None:  # one cache entry per card, not per spelling
+        device = torch.device("cuda", torch.cuda.current_device())
     tab = _tables(device)
     octree, occupancy, split_stream, offsets_stream, exc_rows_stream, exc_offsets_stream = _upload(streams, device)
     coords, context = _decode_octree(octree, octree_levels(res), n, tab)
