@@ -204,9 +204,13 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     exception_rows = wp.empty((exc, 3), dtype=wp.int32, device=CPU)
     row_totals = wp.zeros(2, dtype=wp.int32, device=CPU)
 
-    def rows_pass():  # beside _blocks: about as long
+    def split_pass():  # on the thread with less to do: rows_pass's, unless it packs digits
         _launch(KE.split_pass_serial, 1, [n, words, tab["crossing"], tab["compact"], tab["popcount"], case, split8,
                                           split_bits, row_totals])
+
+    def rows_pass():
+        if k == 1:
+            split_pass()
         _launch(KE.rows_pass_serial, 1, [n, order, words, record8, record16, tab["rows_per_case"], row_cursor, kept,
                                          two_bytes, residuals, exception_rows])
         if k == 1:
@@ -216,7 +220,12 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
             _launch(KE.pack_digits, packed.shape[0], [residuals, 3 * kept, levels, k, packed])
         return packed.numpy().tobytes()
 
-    offsets, (occupancy, octree, disagree, duplicates) = _both(rows_pass, lambda: _blocks(codes, words, n, depth))
+    def blocks():
+        if k > 1:
+            split_pass()
+        return _blocks(codes, words, n, depth)
+
+    offsets, (occupancy, octree, disagree, duplicates) = _both(rows_pass, blocks)
     if duplicates:
         raise CodecError(f"grid.coords contain {duplicates} duplicate voxel(s)")
     num_bits, stray = (int(v) for v in row_totals.numpy())
@@ -302,14 +311,19 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     leaf_totals = wp.zeros(1, dtype=wp.int32, device=CPU)
     nodes = parents.shape[0]
     occupancy = np.frombuffer(streams[1], dtype=np.uint8)
-    # the leaves' coordinates on one thread, their corner cases on the other
-    _both(lambda: _launch(KD.octree_leaves_serial, 1, [w_masks, parent_pos, nodes, parents, res, coords, leaf_totals]),
-          lambda: _launch(KD.cases_serial, 1, [
-              nodes, w_masks, parent_pos, int(bool(flags & FLAG_RAW_OCCUPANCY)),
-              _wp(occupancy if occupancy.size else np.zeros(1, np.uint8), wp.uint8),
-              wp.empty(n, dtype=wp.uint8, device=CPU), _exclusive_scan(block_histogram), tab["owned"], tab["rank"],
-              tab["transfer"], tab["rows_per_case"], tab["crossing"], tab["popcount"], w_exc_rows, exc, stored, case,
-              row_histogram, mid, mid_histogram, totals]))
+    kept = rows - exc
+
+    def leaves_and_residuals():
+        _launch(KD.octree_leaves_serial, 1, [w_masks, parent_pos, nodes, parents, res, coords, leaf_totals])
+        return _residual_values(streams[3], 3 * kept, levels)  # independent of the cases: the shorter side
+
+    cases_inputs = [nodes, w_masks, parent_pos, int(bool(flags & FLAG_RAW_OCCUPANCY)),
+                    _wp(occupancy if occupancy.size else np.zeros(1, np.uint8), wp.uint8),
+                    wp.empty(n, dtype=wp.uint8, device=CPU), _exclusive_scan(block_histogram), tab["owned"],
+                    tab["rank"], tab["transfer"], tab["rows_per_case"], tab["crossing"], tab["popcount"], w_exc_rows,
+                    exc, stored, case, row_histogram, mid, mid_histogram, totals]
+    # the leaves' coordinates (and the offsets stream's digits) on one thread, their corner cases on the other
+    data, _ = _both(leaves_and_residuals, lambda: _launch(KD.cases_serial, 1, cases_inputs))
     if int(leaf_totals.numpy()[0]):
         raise CodecError(f"{int(leaf_totals.numpy()[0])} voxel coordinate(s) outside the grid of resolution {res}")
     foreign, implied_rows, num_bits, mid_rows, mid_exc, mid_bits = (int(v) for v in totals.numpy())
@@ -324,8 +338,6 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     elif len(split_stream) != (num_bits + 7) // 8:
         raise CodecError(f"bit stream has {len(split_stream)} bytes, expected {(num_bits + 7) // 8} for "
                          f"{num_bits} bits")
-    kept = rows - exc
-    data = _residual_values(streams[3], 3 * kept, levels)
     occ = np.empty((n, 8), dtype=np.uint8)
     split = np.empty((n, 3), dtype=np.uint8)
     verts = np.empty((n, T.MAX_GROUPS, 3), dtype=np.float32)
