@@ -75,6 +75,8 @@ def remeshed_grid(path: Path, res: int, device: str = "cpu") -> DMCGrid | None:
 
 def cached(make, path: Path | None) -> DMCGrid | None:
     """``make()``, stored to / loaded from ``path`` (.npz) when given (remeshing at 1024 on a CPU takes minutes)."""
+    if path is not None and not path.exists() and path.with_suffix(".dmc").exists():
+        return decode(path.with_suffix(".dmc").read_bytes())  # a grid carried as a file (16 offset bits: 1.5e-5 voxel)
     if path is not None and path.exists():
         z = np.load(path)
         fields = (torch.from_numpy(z[k]) for k in ("coords", "corner_occ", "verts", "split_bits"))
@@ -262,7 +264,8 @@ def main(argv=None) -> None:
         jobs = [(f"{s} (band)", f"{s}_{res}", lambda s=s, r=res: shape_grid(s, r)) for s in args.shapes]
         jobs += [(f"{m} (remeshed)", f"{Path(m).stem}_{res}",
                   lambda m=m, r=res: remeshed_grid(MESHES / m, r, args.device))
-                 for m in args.meshes if (MESHES / m).exists()]
+                 for m in args.meshes if (MESHES / m).exists()
+                 or (cache and any((cache / f"{Path(m).stem}_{res}{x}").exists() for x in (".npz", ".dmc")))]
         for label, key, make in jobs:
             t = time.perf_counter()
             grid = cached(make, cache / f"{key}.npz" if cache else None)
