@@ -58,6 +58,7 @@ STREAMS = {
 FLAG_ALL_SPLIT_BITS = 1
 FLAG_RAW_OCCUPANCY = 2
 _ZSTD_MAX_WINDOW = 1 << 27  # 128 MiB: the most any of our frames may ask the decoder to hold
+_ZSTD_MT_BYTES, _ZSTD_JOB = 1 << 21, 1 << 20  # streams from 2 MiB up are compressed in 1 MiB jobs
 _PARALLEL_BYTES = 1 << 18  # below this, a thread hand-off costs more than it saves
 _POOL: tuple[int, ThreadPoolExecutor] | None = None
 
@@ -108,11 +109,27 @@ class Stream:
     stored_size: int
 
 
+def _zstd_compressor(level: int, size: int) -> zstandard.ZstdCompressor:
+    """A large stream at a fast level is cut into ``_ZSTD_JOB`` jobs that zstd's own workers compress
+    side by side (the offsets stream of a 1024^3 grid: 2x faster on 2 cores). zstd writes the same
+    frame for any worker count >= 1, so the bytes depend only on the level and the stream's size, not
+    on the machine; high levels keep one job (cross-job matches are what they pay for)."""
+    if size < _ZSTD_MT_BYTES or level >= 10:
+        return zstandard.ZstdCompressor(level=level, write_content_size=True)
+    params = zstandard.ZstdCompressionParameters.from_level(level, threads=_zstd_workers(), job_size=_ZSTD_JOB,
+                                                            write_content_size=True)
+    return zstandard.ZstdCompressor(compression_params=params)
+
+
+def _zstd_workers() -> int:
+    return max(1, min(8, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+
+
 def compress(data: bytes, compressor: int, level: int | None) -> bytes:
     if compressor == COMPRESSORS["none"] or not data:
         return data
     if compressor == COMPRESSORS["zstd"]:
-        return zstandard.ZstdCompressor(level=3 if level is None else level, write_content_size=True).compress(data)
+        return _zstd_compressor(3 if level is None else level, len(data)).compress(data)
     if compressor == COMPRESSORS["zlib"]:
         return zlib.compress(data, 6 if level is None else level)
     return lzma.compress(data, preset=6 if level is None else level)
