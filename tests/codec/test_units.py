@@ -65,3 +65,17 @@ def test_residual_fold_and_digit_packing(levels):
         flat = z.reshape(-1)
         for n in (0, 1, flat.shape[0] - 1):
             assert np.array_equal(bitpack.unpack_digits(bitpack.pack_digits(flat[:n], levels), n, levels), flat[:n])
+
+
+def test_large_zstd_streams_do_not_depend_on_the_worker_count(monkeypatch):
+    """Streams past the multi-threading threshold are cut into jobs; the frame must be the same on a
+    1-core and a many-core machine, and decompress to the input."""
+    from topomesh.codec import container as C
+
+    data = (np.random.default_rng(0).geometric(0.4, C._ZSTD_MT_BYTES + 12345) % 17).astype(np.uint8).tobytes()
+    frames = []
+    for workers in (1, 2, 3):
+        monkeypatch.setattr(C, "_zstd_workers", lambda w=workers: w)
+        frames.append(C.compress(data, C.COMPRESSORS["zstd"], None))
+    assert frames[0] == frames[1] == frames[2]
+    assert C.decompress(frames[0], len(data), C.COMPRESSORS["zstd"], "offsets") == data
