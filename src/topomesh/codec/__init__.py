@@ -4,8 +4,10 @@
     grid2 = decode(data)                        # CodecError on any invalid input
     info(data)                                  # header, counts and stream sizes
 
-The lossless stage runs as compiled warp kernels (``fast_morton``); ``engine="numpy"`` runs the
-numpy reference, which writes the same bytes and reads back the same grid.
+The lossless stage runs as compiled warp kernels on the CPU (``fast_morton``) and as tensor ops on
+the GPU (``torch_morton_write`` / ``torch_morton_read``: ``engine="auto"`` picks them for a CUDA
+grid and for ``decode(data, device="cuda")``); ``engine="numpy"`` runs the numpy reference. All
+three write the same bytes and read back the same grid.
 
 See ``dmc_file`` for what is kept exactly and ``container`` for the byte layout.
 """
