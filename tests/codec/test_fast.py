@@ -1,5 +1,6 @@
-"""The warp kernels (``fast_morton``) against the numpy reference: the same bytes from the same grid, the
-same grid from the same bytes, and the same verdict on damaged files."""
+"""The fast engines, warp kernels (``fast_morton``) and tensor ops (``torch_morton_*``, on the CPU here),
+against the numpy reference: the same bytes from the same grid, the same grid from the same bytes,
+and the same verdict on damaged files."""
 
 from __future__ import annotations
 
@@ -55,25 +56,30 @@ def assert_same_grid(a: DMCGrid, b: DMCGrid) -> None:
         assert x.dtype == y.dtype and torch.equal(x, y), field
 
 
+FAST_ENGINES = ["warp", "torch"]  # the compiled CPU kernels and the tensor ops (here on the CPU)
+
+
+@pytest.mark.parametrize("engine", FAST_ENGINES)
 @pytest.mark.parametrize("name", sorted(GRIDS))
-def test_same_bytes_and_grid_as_the_reference(name):
+def test_same_bytes_and_grid_as_the_reference(name, engine):
     grid = GRIDS[name]()
     for levels in LEVELS:
         for stage in (True, "none"):
             ref = encode(grid, lossless_stage=stage, offset_levels=levels, engine="numpy")
-            assert encode(grid, lossless_stage=stage, offset_levels=levels, engine="warp") == ref, levels
-            assert_same_grid(decode(ref, engine="warp"), decode(ref, engine="numpy"))
+            assert encode(grid, lossless_stage=stage, offset_levels=levels, engine=engine) == ref, levels
+            assert_same_grid(decode(ref, engine=engine), decode(ref, engine="numpy"))
 
 
-def test_remeshed_surface_matches_the_reference(shared_meshes):
+@pytest.mark.parametrize("engine", FAST_ENGINES)
+def test_remeshed_surface_matches_the_reference(shared_meshes, engine):
     pipeline = pytest.importorskip("topomesh.remesh.pipeline", reason="topomesh.remesh not available")
     io = pytest.importorskip("topomesh.remesh.io", reason="topomesh.remesh.io not available")
     verts, faces = io.load_mesh(shared_meshes / "fandisk.obj")
     grid = pipeline.remesh(verts, faces, 64, device="cpu").dmc
-    for levels in (5, 1 << 10):
+    for levels in (5, 17, 1 << 10):
         ref = encode(grid, offset_levels=levels, engine="numpy")
-        assert encode(grid, offset_levels=levels) == ref
-        assert_same_grid(decode(ref), decode(ref, engine="numpy"))
+        assert encode(grid, offset_levels=levels, engine=engine) == ref
+        assert_same_grid(decode(ref, engine=engine), decode(ref, engine="numpy"))
 
 
 def test_both_sorts_match_the_reference():
@@ -99,29 +105,39 @@ def test_int32_coords_and_float64_verts_take_their_paths():
         assert encode(g, 6) == encode(g, 6, engine="numpy")
 
 
-@pytest.mark.parametrize("engine", ["warp", "numpy"])
-def test_invalid_grids_are_refused_before_any_kernel(engine):
-    grid = shape_grid("box", res=9)
+def assert_refuses_invalid_grids(grid: DMCGrid, engine: str) -> None:
+    """Duplicates, coordinates outside the grid, NaN vertices and a wrong dtype: each a CodecError."""
     fields = (grid.coords, grid.corner_occ, grid.verts, grid.split_bits)
-    dup = DMCGrid(grid.res, *(torch.cat([t, t[:3]]) for t in fields))
     with pytest.raises(CodecError, match="3 duplicate"):
-        encode(dup, 6, engine=engine)
-    outside = DMCGrid(5, grid.coords, grid.corner_occ, grid.verts, grid.split_bits)
+        encode(DMCGrid(grid.res, *(torch.cat([t, t[:3]]) for t in fields)), 6, engine=engine)
     with pytest.raises(CodecError, match=r"lie in \[0, 5\)"):
-        encode(outside, 6, engine=engine)
+        encode(DMCGrid(5, *fields), 6, engine=engine)
+    negative = grid.coords.clone()
+    negative[0, 0] = -1
+    with pytest.raises(CodecError, match=rf"lie in \[0, {grid.res}\)"):
+        encode(DMCGrid(grid.res, negative, *fields[1:]), 6, engine=engine)
     nan = grid.verts.clone()
     nan[0, 0, 1] = float("nan")
     with pytest.raises(CodecError, match="NaN"):
         encode(DMCGrid(grid.res, grid.coords, grid.corner_occ, nan, grid.split_bits), 6, engine=engine)
+    with pytest.raises(CodecError, match="corner_occ must be a bool"):
+        encode(DMCGrid(grid.res, grid.coords, grid.corner_occ.int(), grid.verts, grid.split_bits), 6, engine=engine)
+
+
+@pytest.mark.parametrize("engine", [*FAST_ENGINES, "numpy"])
+def test_invalid_grids_are_refused_before_any_kernel(engine):
+    assert_refuses_invalid_grids(shape_grid("box", res=9), engine)
     with pytest.raises(CodecError, match="engine"):
-        encode(grid, 6, engine="cuda")
+        encode(shape_grid("box", res=9), 6, engine="cuda")
 
 
 @pytest.fixture(scope="module")
 def seeds() -> list[bytes]:
+    """Files with digits, one byte plane, exceptions, all split bits; written by the reference."""
     torus, rand = shape_grid("torus", res=8), random_grid(0, res=4, all_split_bits=True)
-    return [encode(torus, 5), encode(rand, 4, "none"), encode(rand, 2, True),
-            encode(offsets_out_of_cell(torus), lossless_stage="none", offset_levels=300)]
+    return [encode(torus, 5, engine="numpy"), encode(rand, 4, "none", engine="numpy"),
+            encode(rand, 2, True, engine="numpy"),
+            encode(offsets_out_of_cell(torus), lossless_stage="none", offset_levels=300, engine="numpy")]
 
 
 def verdict(data: bytes, engine: str):
@@ -131,13 +147,14 @@ def verdict(data: bytes, engine: str):
         return None
 
 
+@pytest.mark.parametrize("engine", FAST_ENGINES)
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(which=st.integers(0, 3), ops=mutations())
-def test_damaged_files_get_the_reference_verdict(seeds, which, ops):
-    """With size and CRC fixed, the kernels see the damage; they refuse exactly what the reference refuses."""
+def test_damaged_files_get_the_reference_verdict(seeds, engine, which, ops):
+    """With size and CRC fixed, the fast engines see the damage; they refuse exactly what the reference refuses."""
     b = mutate(seeds[which], ops)
     data = with_size(bytes(b)) if len(b) >= HEADER.size else bytes(b)
-    fast, ref = verdict(data, "warp"), verdict(data, "numpy")
+    fast, ref = verdict(data, engine), verdict(data, "numpy")
     assert (fast is None) == (ref is None)
     if ref is not None:
         assert_same_grid(fast, ref)

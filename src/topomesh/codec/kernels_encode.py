@@ -145,6 +145,19 @@ def bucket_pass(lo: int, hi: int, shift: int, src: wp.array(dtype=wp.uint64), cu
         dst[p] = x
 
 
+@wp.func
+def unpack_sorted(lo: int, hi: int, sorted_words: wp.array(dtype=wp.uint64), codes_out: wp.array(dtype=wp.uint64),
+                  order: wp.array(dtype=wp.int32), words: wp.array(dtype=wp.uint16),
+                  words_out: wp.array(dtype=wp.uint16)):
+    """``code << 32 | index`` words [lo, hi) to the codes, the indices and the gathered words."""
+    for v in range(lo, hi):
+        x = sorted_words[v]
+        codes_out[v] = x >> wp.uint64(32)
+        src = int(x & wp.uint64(0xFFFFFFFF))
+        order[v] = src
+        words_out[v] = words[src]
+
+
 @wp.kernel
 def sort_buckets(first: int, last: int, bucket_start: wp.array(dtype=wp.int32), passes: int,
                  packed: wp.array(dtype=wp.uint64), temp: wp.array(dtype=wp.uint64), cursor: wp.array(dtype=wp.int32),
@@ -189,19 +202,9 @@ def sort_buckets(first: int, last: int, bucket_start: wp.array(dtype=wp.int32), 
             if passes == 2:
                 bucket_pass(lo, hi, 10, temp, cursor, 1024, packed)
         if passes == 1 and hi - lo >= 48:
-            for v in range(lo, hi):
-                x = temp[v]
-                codes_out[v] = x >> wp.uint64(32)
-                src = int(x & wp.uint64(0xFFFFFFFF))
-                order[v] = src
-                words_out[v] = words[src]
+            unpack_sorted(lo, hi, temp, codes_out, order, words, words_out)
         else:
-            for v in range(lo, hi):
-                x = packed[v]
-                codes_out[v] = x >> wp.uint64(32)
-                src = int(x & wp.uint64(0xFFFFFFFF))
-                order[v] = src
-                words_out[v] = words[src]
+            unpack_sorted(lo, hi, packed, codes_out, order, words, words_out)
 
 
 @wp.kernel
