@@ -120,3 +120,24 @@ def test_configure_optimizers_uses_the_partials():
     bare = TopoVAE(enc, DiagonalGaussianLatent(16, 8), FlexiDecoupledDecoder(8, (16, 8), depth=1, num_heads=2))
     with pytest.raises(ValueError, match="optimizer factory"):
         bare.configure_optimizers()
+
+
+def test_padding_repeats_are_left_out_of_an_eval_batch(batch):
+    """A DDP padding repeat sharing an eval batch with a real item changes neither the loss nor the
+    metrics: the same as the batch of the real item alone."""
+    from dataclasses import replace
+
+    padded = replace(batch, padding=[False, True])
+    alone = padded.without_padding()
+    assert alone.ids == batch.ids[:1] and len(alone.eval_points) == 1 and not any(alone.padding)
+    assert torch.equal(alone.points, batch.points[batch.batch == 0]) and int(alone.batch.max()) == 0
+    assert replace(batch, padding=[True, True]).without_padding().ids == []
+    results = []
+    for b in (padded, alone):
+        model = tiny().eval()
+        with torch.no_grad():
+            pairs = model._eval_step(b, "val", model.val_metrics)
+        m = model.val_metrics.compute()
+        results.append(([p[0] for p in pairs], float(model.val_loss_mean.compute()), float(m["cd"]),
+                        int(m["num_meshes"])))
+    assert results[0] == results[1] and results[0][0] == batch.ids[:1] and results[0][3] == 1

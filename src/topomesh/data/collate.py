@@ -70,6 +70,23 @@ class MeshBatch:
     def __len__(self) -> int:
         return len(self.gts)
 
+    def without_padding(self) -> MeshBatch:
+        """The batch of its real items, in order (itself when none is a DDP padding repeat; empty
+        when all are), so that evaluation scores and weighs exactly the items this rank owns."""
+        if not any(self.padding):
+            return self
+        keep = [b for b in range(len(self)) if not self.padding[b]]
+        new_index = torch.full((len(self),), -1, dtype=torch.long, device=self.batch.device)
+        new_index[keep] = torch.arange(len(keep), device=self.batch.device)
+        point_item = new_index[self.batch]
+        mask = point_item >= 0
+
+        def pick(items: list) -> list:
+            return [items[b] for b in keep] if items else []
+
+        return MeshBatch(self.points[mask], self.normals[mask], point_item[mask], pick(self.gts), pick(self.ids),
+                         self.res, pick(self.eval_points), pick(self.eval_normals), [False] * len(keep))
+
     def to(self, device, non_blocking: bool = False) -> MeshBatch:
         """The batch on ``device`` (Lightning calls this to move batches)."""
         def mv(t):

@@ -122,17 +122,16 @@ class TopoVAE(L.LightningModule):
     # -- evaluation --------------------------------------------------------------------------------
 
     def _eval_step(self, batch: MeshBatch, stage: str, metric: MeshMetrics):
+        # DDP padding repeats (items another rank scores) are dropped before the forward pass, so
+        # they weigh on neither the loss nor the metrics, whatever the eval batch size
+        batch = batch.without_padding()
+        if not len(batch):
+            return []
         out = self(batch, sample=False, training_mesh=False)
         total, _ = self.loss(out.decoded, batch.gts, out.latent.kl())
-        # DDP padding repeats carry no weight (exactly so with the default eval batch of 1, where a
-        # repeat is a batch of its own)
-        real = sum(not batch.is_padding(b) for b in range(len(batch)))
-        if real:
-            self._loss_mean(metric).update(total.detach(), weight=real)
+        self._loss_mean(metric).update(total.detach(), weight=len(batch))
         pairs = []
-        for b, (shape, gt, item) in enumerate(zip(out.decoded.shapes, batch.gts, batch.ids, strict=True)):
-            if batch.is_padding(b):  # a DDP repeat of an item another rank scores
-                continue
+        for shape, gt, item in zip(out.decoded.shapes, batch.gts, batch.ids, strict=True):
             gm = gt.to_mesh()
             pred = (shape.mesh.verts.detach(), shape.mesh.faces)
             metric.update(pred[0], pred[1], gm.verts, gm.faces)
