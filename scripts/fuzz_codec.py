@@ -5,8 +5,8 @@ CodecError; anything else (another exception, a crash) is reported and the input
 
 Mutations: bit flips, byte overwrites, truncation, insertion, chunk overwrites; each applied with the
 checksum left stale (tests the CRC), recomputed (tests the checks behind it) or with the size field
-and CRC both fixed. Each input is decoded by the warp kernels and by the numpy reference: both must
-give the same verdict (and the same grid). Prints counts by outcome and the most frequent error reasons.
+and CRC both fixed. Each input is decoded by the warp kernels, the torch engine (on the CPU) and the
+numpy reference: all must give the same verdict (and the same grid). Prints counts by outcome and the most frequent error reasons.
 """
 
 from __future__ import annotations
@@ -41,6 +41,7 @@ def seed_files() -> list[bytes]:
         for stage in (True, False, "zlib", "lzma", "none"):
             out.append(encode(grid, offset_bits=int(np.random.default_rng(res).integers(1, 17)), lossless_stage=stage))
         out.append(encode(grid, lossless_stage=True, offset_levels=3 + res))
+        out.append(encode(grid, lossless_stage=True, offset_levels=17 + res))  # nibble-coded offsets
     return out
 
 
@@ -80,20 +81,22 @@ def same_grid(a, b) -> bool:
 
 
 def check(data: bytes) -> str:
-    """'decoded' or the CodecError's reason; AssertionError when the engines disagree."""
-    verdicts = []
-    for engine in ("warp", "numpy"):
+    """'decoded' or the numpy reference's CodecError reason; AssertionError when an engine (warp,
+    torch) disagrees with it."""
+    verdicts = {}
+    for engine in ("numpy", "warp", "torch"):
         try:
-            verdicts.append(decode(data, engine=engine))
+            verdicts[engine] = decode(data, engine=engine)
         except CodecError as e:
-            verdicts.append(str(e))
-    fast, ref = verdicts
-    if isinstance(ref, str):
-        assert isinstance(fast, str), f"warp decoded what numpy refuses ({ref})"
-        return ref
-    assert not isinstance(fast, str), f"warp refuses what numpy decodes ({fast})"
-    assert fast.coords.shape[0] == fast.verts.shape[0] and same_grid(fast, ref), "warp and numpy grids differ"
-    return "decoded"
+            verdicts[engine] = str(e)
+    ref = verdicts.pop("numpy")
+    for engine, fast in verdicts.items():
+        if isinstance(ref, str):
+            assert isinstance(fast, str), f"{engine} decoded what numpy refuses ({ref})"
+            continue
+        assert not isinstance(fast, str), f"{engine} refuses what numpy decodes ({fast})"
+        assert fast.coords.shape[0] == fast.verts.shape[0] and same_grid(fast, ref), f"{engine} and numpy grids differ"
+    return ref if isinstance(ref, str) else "decoded"
 
 
 def main(argv=None) -> int:

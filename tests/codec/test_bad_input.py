@@ -162,7 +162,7 @@ def test_zstd_frame_lying_about_its_size(files):
 
 def test_info_reads_the_header(files):
     i = info(files["zstd"])
-    assert (i.version, i.layout, i.compressor, i.res) == (1, "morton", "zstd", 16)
+    assert (i.version, i.layout, i.compressor, i.res) == (2, "morton", "zstd", 16)
     assert (i.offset_levels, i.offset_bits) == (256, 8)
     assert i.max_error == 0.5 / 256
     assert i.file_size == len(files["zstd"]) and i.num_rows >= i.num_voxels > 0

@@ -16,8 +16,9 @@ from topomesh.codec import CodecError, decode, encode
 from topomesh.codec.container import HEADER
 from topomesh.geometry.dmc_grid import DMCGrid
 
-# levels: 1 bit, digits 3 a byte, 2 a byte, one byte (not a power of two), two byte planes
-LEVELS = [2, 5, 16, 17, 300, 1 << 10, 1 << 16]
+# levels: 1 bit, digits 3 a byte, 2 a byte, nibbles (few and many escapes), one byte (not a power of two),
+# two byte planes
+LEVELS = [2, 5, 16, 17, 40, 300, 1 << 10, 1 << 16]
 
 
 def shuffled(grid: DMCGrid, seed: int = 0) -> DMCGrid:
@@ -133,11 +134,12 @@ def test_invalid_grids_are_refused_before_any_kernel(engine):
 
 @pytest.fixture(scope="module")
 def seeds() -> list[bytes]:
-    """Files with digits, one byte plane, exceptions, all split bits; written by the reference."""
+    """Files with digits, one byte plane, exceptions, all split bits, nibbles; written by the reference."""
     torus, rand = shape_grid("torus", res=8), random_grid(0, res=4, all_split_bits=True)
     return [encode(torus, 5, engine="numpy"), encode(rand, 4, "none", engine="numpy"),
             encode(rand, 2, True, engine="numpy"),
-            encode(offsets_out_of_cell(torus), lossless_stage="none", offset_levels=300, engine="numpy")]
+            encode(offsets_out_of_cell(torus), lossless_stage="none", offset_levels=300, engine="numpy"),
+            encode(rand, lossless_stage="none", offset_levels=33, engine="numpy")]  # nibbles with escapes
 
 
 def verdict(data: bytes, engine: str):
@@ -149,7 +151,7 @@ def verdict(data: bytes, engine: str):
 
 @pytest.mark.parametrize("engine", FAST_ENGINES)
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(which=st.integers(0, 3), ops=mutations())
+@given(which=st.integers(0, 4), ops=mutations())
 def test_damaged_files_get_the_reference_verdict(seeds, engine, which, ops):
     """With size and CRC fixed, the fast engines see the damage; they refuse exactly what the reference refuses."""
     b = mutate(seeds[which], ops)

@@ -6,9 +6,11 @@ import numpy as np
 import pytest
 import torch
 from tests.codec.grids import offsets_out_of_cell, random_grid, shape_grid, used_rows
+from tests.codec.test_fast import assert_same_grid
 from tests.helpers import assert_valid_mesh
 
-from topomesh.codec import decode, encode, info, sort_by_key
+from topomesh.codec import CodecError, decode, encode, info, sort_by_key
+from topomesh.codec import container as C
 from topomesh.geometry.dmc_grid import DMCGrid
 
 STAGES = [True, "zlib", "lzma", "none", False]
@@ -161,3 +163,31 @@ def test_inconsistent_shared_corners_still_round_trip(stage):
     assert torch.equal(back.corner_occ, sort_by_key(bad).corner_occ)
     if stage:
         assert info(encode(grid, 8)).streams["occupancy"][1] < info(encode(bad, 8)).streams["occupancy"][1]
+
+
+def _raw_streams(data: bytes) -> tuple[C.Header, list[bytes]]:
+    header, streams, pos = C.read_header(data)
+    raw = []
+    for s in streams:
+        raw.append(C.decompress(bytes(data[pos:pos + s.stored_size]), s.raw_size, header.compressor, s.name))
+        pos += s.stored_size
+    return header, raw
+
+
+@pytest.mark.parametrize("engine", ["numpy", "warp", "torch"])
+def test_version_1_files_still_decode(engine):
+    """Version 1 stored 17..48 levels as plain bytes; the same grid comes back from such a file, and
+    a version 1 header with version 2's nibble flag is refused."""
+    from dataclasses import replace
+
+    from topomesh.codec import bitpack
+
+    grid = shape_grid("torus", res=16)
+    current = encode(grid, offset_levels=24)
+    h, raw = _raw_streams(current)
+    assert h.version == 2 and h.flags & C.FLAG_NIBBLE_RESIDUALS
+    raw[3] = bitpack.unpack_nibbles(raw[3], 3 * (h.num_rows - h.num_exceptions)).astype(np.uint8).tobytes()
+    old = C.write_container(replace(h, version=1, flags=h.flags & ~C.FLAG_NIBBLE_RESIDUALS), raw, None)
+    assert_same_grid(decode(old, engine=engine), decode(current, engine="numpy"))
+    with pytest.raises(CodecError, match="reserved header bits"):
+        decode(C.write_container(replace(h, version=1), _raw_streams(current)[1], None), engine=engine)

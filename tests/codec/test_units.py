@@ -79,3 +79,26 @@ def test_large_zstd_streams_do_not_depend_on_the_worker_count(monkeypatch):
         frames.append(C.compress(data, C.COMPRESSORS["zstd"], None))
     assert frames[0] == frames[1] == frames[2]
     assert C.decompress(frames[0], len(data), C.COMPRESSORS["zstd"], "offsets") == data
+
+
+@pytest.mark.parametrize("count", [0, 1, 2, 7, 1000])
+def test_nibble_round_trip_and_refusals(count):
+    rng = np.random.default_rng(count)
+    values = np.minimum(rng.geometric(0.3, count) - 1, 47).astype(np.uint8)  # some >= 15: escapes
+    data = bitpack.pack_nibbles(values)
+    escapes = int((values >= 15).sum())
+    assert len(data) == (count + 1) // 2 + escapes
+    assert np.array_equal(bitpack.unpack_nibbles(data, count), values)
+    with pytest.raises(CodecError, match="escape"):
+        bitpack.unpack_nibbles(data + b"\x00", count)  # a byte left over
+    if escapes:
+        with pytest.raises(CodecError, match="escape"):
+            bitpack.unpack_nibbles(data[:-1], count)
+    if count % 2:
+        bad = bytearray(data)
+        bad[(count + 1) // 2 - 1] |= 1  # the padding nibble
+        with pytest.raises(CodecError, match=r"padding|escape"):
+            bitpack.unpack_nibbles(bytes(bad), count)
+    if count:
+        with pytest.raises(CodecError, match="needs"):
+            bitpack.unpack_nibbles(data[:(count + 1) // 2 - 1], count)

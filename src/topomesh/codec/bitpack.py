@@ -112,3 +112,46 @@ def unpack_digits(data: bytes, count: int, levels: int) -> np.ndarray:
     if flat[count:].any():
         raise CodecError("nonzero padding in the digit stream")
     return flat[:count]
+
+
+NIBBLE_ESCAPE = 15
+NIBBLE_LEVELS = (17, 48)  # the levels the writers nibble-code (``FLAG_NIBBLE_RESIDUALS``)
+MAX_NIBBLE_LEVELS = 256  # the reader accepts the coding for any one-byte level above 16
+
+
+def nibble_coded(levels: int) -> bool:
+    """Whether writers nibble-code residuals of ``levels`` levels: too many for two digits a byte, few
+    enough that most folded residuals are below 15 (at 17-48 levels, 95-99.9% of them on a remeshed
+    surface: half the bytes for zstd to read, and 10-15% smaller after it)."""
+    return NIBBLE_LEVELS[0] <= levels <= NIBBLE_LEVELS[1]
+
+
+def pack_nibbles(values: np.ndarray) -> bytes:
+    """(M,) integers in [0, 256) -> ceil(M / 2) bytes of 4-bit codes (value j at byte j // 2, the high
+    nibble for even j; a zero nibble pads odd M), min(value, 15) each, then one byte ``value - 15``
+    for each code 15, in order."""
+    v = np.asarray(values).astype(np.uint8, copy=False)
+    nib = np.minimum(v, np.uint8(NIBBLE_ESCAPE))
+    if nib.shape[0] % 2:
+        nib = np.append(nib, np.uint8(0))
+    pairs = (nib[0::2] << np.uint8(4)) | nib[1::2]
+    return pairs.tobytes() + (v[v >= NIBBLE_ESCAPE] - np.uint8(NIBBLE_ESCAPE)).tobytes()
+
+
+def unpack_nibbles(data: bytes, count: int) -> np.ndarray:
+    """Inverse of ``pack_nibbles``: (count,) int32 (range-checked by the caller); CodecError on a
+    short stream, nonzero padding or an escape count that disagrees with the stream's length."""
+    raw = np.frombuffer(data, dtype=np.uint8)
+    half = (count + 1) // 2
+    if raw.shape[0] < half:
+        raise CodecError(f"nibble stream has {raw.shape[0]} bytes, needs {half} for {count} values")
+    nib = np.empty(2 * half, dtype=np.uint8)
+    nib[0::2], nib[1::2] = raw[:half] >> 4, raw[:half] & 15
+    if count % 2 and nib[-1]:
+        raise CodecError("nonzero padding in the nibble stream")
+    values = nib[:count].astype(np.int32)
+    escaped = np.flatnonzero(values == NIBBLE_ESCAPE)
+    if escaped.shape[0] != raw.shape[0] - half:
+        raise CodecError(f"nibble stream has {raw.shape[0] - half} escape bytes for {escaped.shape[0]} escapes")
+    values[escaped] += raw[half:]
+    return values

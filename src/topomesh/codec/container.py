@@ -8,7 +8,8 @@ Layout (all little-endian)::
         layout       u8   0 = packed (voxels in the caller's order), 1 = morton (sorted, delta/octree coded)
         compressor   u8   0 = none, 1 = zstd, 2 = zlib, 3 = lzma (applied to each stream separately)
         flags        u8   bit 0: split bits are stored for all 3 edges (else only crossing ones);
-                          bit 1: corner cases stored whole (neighbours disagree on a shared corner)
+                          bit 1: corner cases stored whole (neighbours disagree on a shared corner);
+                          bit 2 (version 2): offsets stream nibble-coded (17..256 levels)
         reserved     u8   0
         levels       u32  quantisation levels per vertex coordinate inside the voxel, 2..65536
                           (2**offset_bits unless asked otherwise)
@@ -42,7 +43,8 @@ from topomesh.codec.errors import CodecError
 from topomesh.codec.quantize import MAX_LEVELS
 
 MAGIC = b"TDMC"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: FLAG_NIBBLE_RESIDUALS; version 1 files (without it) are read as well
+READ_VERSIONS = (1, 2)
 HEADER = struct.Struct("<4sHBBBBIIQQQQ4d")
 TRAILER = struct.Struct("<I")
 ENTRY = struct.Struct("<QQ")
@@ -57,6 +59,7 @@ STREAMS = {
 }
 FLAG_ALL_SPLIT_BITS = 1
 FLAG_RAW_OCCUPANCY = 2
+FLAG_NIBBLE_RESIDUALS = 4  # version 2: the offsets stream is nibble-coded (``bitpack.pack_nibbles``)
 _ZSTD_MAX_WINDOW = 1 << 27  # 128 MiB: the most any of our frames may ask the decoder to hold
 _ZSTD_MT_BYTES, _ZSTD_JOB = 1 << 21, 1 << 20  # streams from 2 MiB up are compressed in 1 MiB jobs
 _PARALLEL_BYTES = 1 << 18  # below this, a thread hand-off costs more than it saves
@@ -185,8 +188,8 @@ def read_header(data: bytes) -> tuple[Header, list[Stream], int]:
         raise CodecError(f"truncated .dmc file: {len(data)} bytes, the header alone needs {HEADER.size + 4}")
     (_, version, layout, compressor, flags, reserved, levels, res, n, rows, exc, size, ox, oy, oz,
      vs) = HEADER.unpack_from(data, 0)
-    if version != FORMAT_VERSION:
-        raise CodecError(f"unsupported .dmc version {version} (this reader handles version {FORMAT_VERSION})")
+    if version not in READ_VERSIONS:
+        raise CodecError(f"unsupported .dmc version {version} (this reader handles versions {READ_VERSIONS})")
     if len(data) < size:
         raise CodecError(f"truncated .dmc file: {len(data)} bytes, its header says {size}")
     if len(data) > size:
@@ -209,7 +212,8 @@ def read_header(data: bytes) -> tuple[Header, list[Stream], int]:
 
 
 def _check_header(h: Header, reserved: int) -> None:
-    if reserved != 0 or h.flags & ~(FLAG_ALL_SPLIT_BITS | FLAG_RAW_OCCUPANCY):
+    known = FLAG_ALL_SPLIT_BITS | FLAG_RAW_OCCUPANCY | (FLAG_NIBBLE_RESIDUALS if h.version >= 2 else 0)
+    if reserved != 0 or h.flags & ~known:
         raise CodecError(f"reserved header bits set (flags={h.flags:#x}, reserved={reserved:#x})")
     if h.compressor not in COMPRESSOR_NAMES:
         raise CodecError(f"unknown compressor id {h.compressor}")

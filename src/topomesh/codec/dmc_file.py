@@ -22,6 +22,7 @@ import torch
 
 from topomesh.codec import container as C
 from topomesh.codec import fast_morton, layout_morton, layout_packed
+from topomesh.codec.bitpack import MAX_NIBBLE_LEVELS
 from topomesh.codec.errors import CodecError
 from topomesh.codec.quantize import MAX_LEVELS, MAX_OFFSET_BITS
 from topomesh.codec.records import check_normalisation, grid_from_records, records_from_grid
@@ -158,6 +159,8 @@ def _check_counts(h: C.Header, streams: list[C.Stream], max_voxels: int) -> None
         exact = layout_packed.expected_sizes(h.res, h.levels, n, rows, exc)
         limit = exact
     else:
+        if h.flags & C.FLAG_NIBBLE_RESIDUALS and not 16 < h.levels <= MAX_NIBBLE_LEVELS:
+            raise CodecError(f"nibble-coded offsets with {h.levels} levels (only 17..{MAX_NIBBLE_LEVELS})")
         exact = layout_morton.expected_sizes(h.res, h.levels, n, rows, exc, h.flags)
         limit = layout_morton.max_sizes(h.res, n)
     for s, want, most in zip(streams, exact, limit, strict=True):

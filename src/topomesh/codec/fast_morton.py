@@ -28,7 +28,7 @@ from topomesh.codec import bitpack as P
 from topomesh.codec import kernels_decode as KD
 from topomesh.codec import kernels_encode as KE
 from topomesh.codec import quantize as Q
-from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_RAW_OCCUPANCY, thread_pool
+from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_NIBBLE_RESIDUALS, FLAG_RAW_OCCUPANCY, thread_pool
 from topomesh.codec.errors import CodecError
 from topomesh.codec.layout_packed import exception_streams, read_exceptions
 from topomesh.codec.occupancy import _tables as occupancy_tables
@@ -213,6 +213,11 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
             split_pass()
         _launch(KE.rows_pass_serial, 1, [n, order, words, record8, record16, tab["rows_per_case"], row_cursor, kept,
                                          two_bytes, residuals, exception_rows])
+        if P.nibble_coded(levels):
+            coded = wp.empty(max(1, 3 * kept + (3 * kept + 1) // 2), dtype=wp.uint8, device=CPU)
+            escapes = wp.zeros(1, dtype=wp.int32, device=CPU)
+            _launch(KE.pack_nibbles_serial, 1, [residuals, 3 * kept, coded, escapes])
+            return coded.numpy()[:(3 * kept + 1) // 2 + int(escapes.numpy()[0])].tobytes()
         if k == 1:
             return residuals.numpy()[:3 * kept * (1 + two_bytes)].tobytes()
         packed = wp.empty(-(-3 * kept // k), dtype=wp.uint8, device=CPU)
@@ -230,7 +235,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
         raise CodecError(f"grid.coords contain {duplicates} duplicate voxel(s)")
     num_bits, stray = (int(v) for v in row_totals.numpy())
     exc_streams = _exceptions(exception_rows.numpy(), order.numpy(), coords, verts)
-    flags = 0
+    flags = FLAG_NIBBLE_RESIDUALS if P.nibble_coded(levels) else 0
     if stray:
         flags |= FLAG_ALL_SPLIT_BITS
         split_stream = split8.numpy().tobytes()
@@ -315,7 +320,7 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
 
     def leaves_and_residuals():
         _launch(KD.octree_leaves_serial, 1, [w_masks, parent_pos, nodes, parents, res, coords, leaf_totals])
-        return _residual_values(streams[3], 3 * kept, levels)  # independent of the cases: the shorter side
+        return _residual_values(streams[3], 3 * kept, levels, flags)  # independent of the cases: the shorter side
 
     cases_inputs = [nodes, w_masks, parent_pos, int(bool(flags & FLAG_RAW_OCCUPANCY)),
                     _wp(occupancy if occupancy.size else np.zeros(1, np.uint8), wp.uint8),
@@ -362,12 +367,26 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
                    origin=tuple(origin), voxel_size=float(voxel_size))
 
 
-def _residual_values(data: bytes, count: int, levels: int) -> wp.array:
+def _residual_values(data: bytes, count: int, levels: int, flags: int) -> wp.array:
     """The offsets stream's ``count`` folded residuals as bytes (k = ``digits_per_byte`` > 1: unpacked
-    digits; else the stream's one or two byte planes, range-checked by ``voxels_out``); CodecError on
-    digit symbols >= levels**k or nonzero padding digits (``bitpack.unpack_digits``)."""
+    digits; FLAG_NIBBLE_RESIDUALS: decoded nibbles; else the stream's one or two byte planes,
+    range-checked by ``voxels_out``); CodecError on digit symbols >= levels**k, nonzero padding
+    (``bitpack.unpack_digits``, ``unpack_nibbles``) or escape bytes that do not match the escapes."""
     k = P.digits_per_byte(levels)
     sym = np.frombuffer(data, dtype=np.uint8)
+    if flags & FLAG_NIBBLE_RESIDUALS:
+        if sym.size < (count + 1) // 2:
+            raise CodecError(f"nibble stream has {sym.size} bytes, needs {(count + 1) // 2} for {count} values")
+        out = wp.empty(max(count, 1), dtype=wp.uint8, device=CPU)
+        totals = wp.zeros(2, dtype=wp.int32, device=CPU)
+        if count:
+            _launch(KD.unpack_nibbles_serial, 1, [_wp(sym, wp.uint8), sym.size, count, levels, out, totals])
+        bad, beyond = (int(v) for v in totals.numpy())
+        if bad or (not count and sym.size):
+            raise CodecError("nibble stream: escape bytes do not match its escapes, or nonzero padding")
+        if beyond:
+            raise CodecError(f"offset residual beyond the {levels} levels")
+        return out
     if k == 1:
         return _wp(sym if sym.size else np.zeros(1, np.uint8), wp.uint8)
     table, valid = P._digit_table(levels)

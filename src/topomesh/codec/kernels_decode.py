@@ -219,3 +219,36 @@ def voxels_serial(start: int, end: int, r0: int, e0: int, bit0: int, cases: wp.a
                     q = q + wp.where(q < 0, levels, 0) - wp.where(q >= levels, levels, 0)
                     verts[i, g, a] = corner[a] + dequantised[q]
                 r = r + 1
+
+
+@wp.kernel
+def unpack_nibbles_serial(data: wp.array(dtype=wp.uint8), size: int, count: int, levels: int,
+                          out: wp.array(dtype=wp.uint8), totals: wp.array(dtype=wp.int32)):
+    """One thread: inverse of ``bitpack.pack_nibbles`` from data[:size] (size >= ceil(count / 2), checked
+    by the caller) to out (count,); totals = (escape bytes missing or left over, or nonzero padding;
+    a value >= levels, stored as 0)."""
+    half = (count + 1) // 2
+    e = half
+    bad = int(0)
+    beyond = int(0)
+    for j in range(count):
+        byte = int(data[j >> 1])
+        v = byte & 15
+        if (j & 1) == 0:
+            v = byte >> 4
+        if v == 15:
+            if e < size:
+                v = 15 + int(data[e])
+                e = e + 1
+            else:
+                bad = 1
+        if v >= levels:
+            beyond = 1
+            v = 0
+        out[j] = wp.uint8(v)
+    if (count & 1) != 0 and (int(data[half - 1]) & 15) != 0:
+        bad = 1
+    if e != size:
+        bad = 1
+    totals[0] = bad
+    totals[1] = beyond

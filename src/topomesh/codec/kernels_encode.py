@@ -384,3 +384,25 @@ def octree_level_serial(n: int, codes: wp.array(dtype=wp.uint64), masks: wp.arra
         parents[nb] = parent
         nb = nb + 1
     totals[0] = nb
+
+
+@wp.kernel
+def pack_nibbles_serial(values: wp.array(dtype=wp.uint8), count: int, out: wp.array(dtype=wp.uint8),
+                        totals: wp.array(dtype=wp.int32)):
+    """One thread: ``bitpack.pack_nibbles`` of values (count,) into out (at least ceil(count / 2) +
+    count): the 4-bit codes, then the escape bytes; totals[0] = escapes."""
+    half = (count + 1) // 2
+    e = int(0)
+    for j in range(half):
+        a = int(values[2 * j])
+        b = int(0)
+        if 2 * j + 1 < count:
+            b = int(values[2 * j + 1])
+        out[j] = wp.uint8((wp.min(a, 15) << 4) | wp.min(b, 15))
+        if a >= 15:
+            out[half + e] = wp.uint8(a - 15)
+            e = e + 1
+        if b >= 15:
+            out[half + e] = wp.uint8(b - 15)
+            e = e + 1
+    totals[0] = e

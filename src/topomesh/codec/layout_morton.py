@@ -14,7 +14,9 @@ Streams (then each compressed separately by the container's compressor):
                        grouped by context (the row's case and group, stable, so Morton order within a
                        context: the compressor then sees one residual distribution at a time),
                        component-major; with L <= 16 levels, k = floor(log_L 256) consecutive values
-                       share one byte (``bitpack.pack_digits``), else 1 (L <= 256) or 2 byte planes
+                       share one byte (``bitpack.pack_digits``); with 17 <= L <= 48
+                       (FLAG_NIBBLE_RESIDUALS) 4-bit codes, 15 escaping to a byte
+                       (``bitpack.pack_nibbles``); else 1 (L <= 256) or 2 byte planes
     exception_rows, exception_offsets  as in ``layout_packed``
 
 Decoding gives the voxels in Morton order, whatever order they were encoded in.
@@ -26,7 +28,7 @@ import numpy as np
 
 from topomesh.codec import bitpack as P
 from topomesh.codec import quantize as Q
-from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_RAW_OCCUPANCY
+from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_NIBBLE_RESIDUALS, FLAG_RAW_OCCUPANCY
 from topomesh.codec.errors import CodecError
 from topomesh.codec.layout_packed import read_exceptions, write_exceptions
 from topomesh.codec.occupancy import block_context, decode_occupancy, encode_occupancy
@@ -73,6 +75,8 @@ def write(rec: VoxelRecords, codes: np.ndarray, res: int, levels: int) -> tuple[
         folded = folded[keep]
     folded = folded[_context_order(rec.case, rec.rows, keep)]
     offsets = _write_residuals(np.ascontiguousarray(folded.T).reshape(-1), levels)
+    if P.nibble_coded(levels):
+        flags |= FLAG_NIBBLE_RESIDUALS
     context = block_context(codes)
     occupancy = encode_occupancy(rec.case, context)
     if not np.array_equal(decode_occupancy(occupancy, context), rec.case):
@@ -86,21 +90,28 @@ def _residual_bytes(levels: int) -> int:
     return 1 if levels <= 256 else 2
 
 
-def _residual_stream_size(count: int, levels: int) -> int:
+def _residual_stream_size(count: int, levels: int, flags: int) -> int | None:
     k = P.digits_per_byte(levels)
+    if flags & FLAG_NIBBLE_RESIDUALS:
+        return None  # ceil(count / 2) plus one byte per escape: checked while decoding
     return -(-count // k) if k > 1 else count * _residual_bytes(levels)
 
 
 def _write_residuals(values: np.ndarray, levels: int) -> bytes:
     if P.digits_per_byte(levels) > 1:
         return P.pack_digits(values, levels)
+    if P.nibble_coded(levels):
+        return P.pack_nibbles(values)
     return P.byte_planes(values, _residual_bytes(levels))
 
 
-def _read_residuals(data: bytes, count: int, levels: int) -> np.ndarray:
+def _read_residuals(data: bytes, count: int, levels: int, flags: int) -> np.ndarray:
     if P.digits_per_byte(levels) > 1:
         return P.unpack_digits(data, count, levels)
-    values = P.from_byte_planes(data, count, _residual_bytes(levels))
+    if flags & FLAG_NIBBLE_RESIDUALS:
+        values = P.unpack_nibbles(data, count)
+    else:
+        values = P.from_byte_planes(data, count, _residual_bytes(levels))
     if values.size and values.max() >= levels:
         raise CodecError(f"offset residual {values.max()} beyond the {levels} levels")
     return values
@@ -109,7 +120,7 @@ def _read_residuals(data: bytes, count: int, levels: int) -> np.ndarray:
 def expected_sizes(res: int, levels: int, n: int, rows: int, exc: int, flags: int) -> list[int | None]:
     """Exact raw sizes where the header fixes them (None: checked while decoding)."""
     split = n if flags & FLAG_ALL_SPLIT_BITS else None
-    return [None, n, split, _residual_stream_size(3 * (rows - exc), levels), 8 * exc, 12 * exc]
+    return [None, n, split, _residual_stream_size(3 * (rows - exc), levels, flags), 8 * exc, 12 * exc]
 
 
 def max_sizes(res: int, n: int) -> list[int]:
@@ -138,7 +149,7 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
         split = pack_split_bits(bits3)
     exc_rows, exc_offsets = read_exceptions(streams[4], streams[5], rows, exc)
     keep = _kept(rows, exc_rows)
-    folded = _read_residuals(streams[3], 3 * (rows - exc), levels).reshape(3, rows - exc).T
+    folded = _read_residuals(streams[3], 3 * (rows - exc), levels, flags).reshape(3, rows - exc).T
     ordered = np.empty_like(folded)
     ordered[_context_order(case, row_table, keep)] = folded
     pred = Q.predicted_q(row_table.per_row(case), row_table.group, levels)

@@ -22,7 +22,7 @@ import torch
 
 from topomesh.codec import bitpack as P
 from topomesh.codec import quantize as Q
-from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_RAW_OCCUPANCY
+from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_NIBBLE_RESIDUALS, FLAG_RAW_OCCUPANCY
 from topomesh.codec.errors import CodecError
 from topomesh.codec.occupancy import _tables as occupancy_tables
 from topomesh.codec.octree import octree_levels
@@ -181,11 +181,24 @@ def _cases(data: torch.Tensor, context: torch.Tensor, tab: dict) -> tuple[torch.
     return (stored + _gather(tab["transfer"], idx).sum(dim=0, dtype=torch.uint8)), foreign
 
 
-def _residuals(data: torch.Tensor, count: int, levels: int, stats: list) -> torch.Tensor:
+def _residuals(data: torch.Tensor, count: int, levels: int, nibbles: bool, stats: list) -> torch.Tensor:
     """The offsets stream's ``count`` folded residuals (count,) (``layout_morton._read_residuals``);
-    appends the range checks (digit symbol max, nonzero padding, value max) to ``stats``."""
+    appends the range checks (digit symbol max or, nibble-coded, the number of escapes; nonzero
+    padding; value max) to ``stats``."""
     k = P.digits_per_byte(levels)
     zero = torch.zeros((), dtype=torch.int64, device=data.device)
+    if nibbles:
+        half = (count + 1) // 2
+        if data.shape[0] < half:
+            raise CodecError(f"nibble stream has {data.shape[0]} bytes, needs {half} for {count} values")
+        nib = torch.stack((data[:half] >> 4, data[:half] & 15), dim=1).reshape(-1)
+        escaped = nib[:count] == P.NIBBLE_ESCAPE
+        # the escape bytes in order, read safely whatever their number (it is checked after the wait)
+        extra = torch.cat((data[half:], data.new_zeros(1))).int()
+        idx = (torch.cumsum(escaped, dim=0) - 1).clamp_(0, data.shape[0] - half)
+        z = torch.where(escaped, P.NIBBLE_ESCAPE + _gather(extra, idx), nib[:count].int())
+        stats += [escaped.sum(), nib[count:].any().long(), z.max().long() if count else zero]
+        return z
     if k > 1:
         if data.shape[0] != -(-count // k):
             raise CodecError(f"digit stream has {data.shape[0]} bytes, expected {-(-count // k)} for {count} values")
@@ -251,7 +264,8 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     else:
         stats += [zero, zero, zero]
     kept = rows - exc
-    folded = _residuals(offsets_stream, 3 * kept, levels, stats)
+    nibbles = bool(flags & FLAG_NIBBLE_RESIDUALS)
+    folded = _residuals(offsets_stream, 3 * kept, levels, nibbles, stats)
     (outside, foreign, implied_rows, several, split_value, bad_delta, last_id, non_finite, symbol_max, padding,
      value_max) = torch.stack(stats).tolist()
     if outside >= res:
@@ -276,7 +290,10 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     if k > 1 and valid < 256 and symbol_max >= valid:
         raise CodecError(f"digit symbol {symbol_max} beyond {levels}**{k}")
     if padding:
-        raise CodecError("nonzero padding in the digit stream")
+        raise CodecError(f"nonzero padding in the {'nibble' if nibbles else 'digit'} stream")
+    half = (3 * kept + 1) // 2
+    if nibbles and symbol_max != offsets_stream.shape[0] - half:
+        raise CodecError(f"nibble stream has {offsets_stream.shape[0] - half} escape bytes for {symbol_max} escapes")
     if k == 1 and value_max >= levels:
         raise CodecError(f"offset residual {value_max} beyond the {levels} levels")
 

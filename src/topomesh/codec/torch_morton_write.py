@@ -18,7 +18,7 @@ import torch
 
 from topomesh.codec import bitpack as P
 from topomesh.codec import quantize as Q
-from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_RAW_OCCUPANCY
+from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_NIBBLE_RESIDUALS, FLAG_RAW_OCCUPANCY
 from topomesh.codec.errors import CodecError
 from topomesh.codec.layout_packed import exception_streams
 from topomesh.codec.morton import _spread
@@ -98,13 +98,19 @@ def _rebuilt_cases(stored: torch.Tensor, context: torch.Tensor, tab: dict[str, t
 
 
 def _residual_bytes(values: torch.Tensor, levels: int) -> torch.Tensor:
-    """Folded residuals (M,) int32 in [0, levels) as the offsets stream (``layout_morton._write_residuals``)."""
+    """Folded residuals (M,) int32 in [0, levels) as the offsets stream (``layout_morton._write_residuals``:
+    digits, nibbles or byte planes)."""
     k = P.digits_per_byte(levels)
     if k > 1:
         pad = (-values.shape[0]) % k
         v = torch.cat((values, values.new_zeros(pad))).reshape(-1, k)
         weights = levels ** torch.arange(k - 1, -1, -1, device=values.device, dtype=torch.int32)
         return (v * weights).sum(dim=1).to(torch.uint8)  # < 256 by the choice of k
+    if P.nibble_coded(levels):
+        nib = torch.clamp(values, max=P.NIBBLE_ESCAPE)
+        nib = torch.cat((nib, nib.new_zeros(nib.shape[0] % 2))).reshape(-1, 2)
+        escapes = values[values >= P.NIBBLE_ESCAPE] - P.NIBBLE_ESCAPE
+        return torch.cat(((nib[:, 0] << 4) | nib[:, 1], escapes)).to(torch.uint8)
     if levels <= 256:
         return values.to(torch.uint8)
     return torch.cat(((values & 255).to(torch.uint8), (values >> 8).to(torch.uint8)))
@@ -173,7 +179,8 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     exc_rows = torch.nonzero(exception).squeeze(1)
     stray, disagree = torch.stack((stray, disagree)).tolist()
 
-    flags = (FLAG_ALL_SPLIT_BITS if stray else 0) | (FLAG_RAW_OCCUPANCY if disagree else 0)
+    flags = (FLAG_ALL_SPLIT_BITS if stray else 0) | (FLAG_RAW_OCCUPANCY if disagree else 0) \
+        | (FLAG_NIBBLE_RESIDUALS if P.nibble_coded(levels) else 0)
     parts = [octree, case if disagree else occupancy, _bits_to_bytes(split3) if stray else packed_split, residuals]
     host = torch.cat(parts).cpu().numpy()
     streams, pos = [], 0
