@@ -6,7 +6,8 @@ CodecError; anything else (another exception, a crash) is reported and the input
 Mutations: bit flips, byte overwrites, truncation, insertion, chunk overwrites; each applied with the
 checksum left stale (tests the CRC), recomputed (tests the checks behind it) or with the size field
 and CRC both fixed. Each input is decoded by the warp kernels, the torch engine (on the CPU) and the
-numpy reference: all must give the same verdict (and the same grid). Prints counts by outcome and the most frequent error reasons.
+numpy reference: all must give the same verdict (and the same grid). Prints counts by outcome and
+the most frequent error reasons.
 """
 
 from __future__ import annotations
