@@ -53,16 +53,12 @@ def _tables() -> dict[str, wp.array]:
     for bit in range(10):
         spread |= ((np.arange(1024, dtype=np.uint64) >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit)
     expand = (((np.arange(256)[:, None] >> np.arange(8)) & 1).astype(np.uint8)).view("<u8").reshape(256)
-    compact = np.zeros(64, dtype=np.int32)  # split byte s: the bits of crossing mask m moved down, at 8 m + s
-    for m in range(8):
-        axes = [a for a in range(3) if m >> a & 1]
-        for sv in range(8):
-            compact[8 * m + sv] = sum((sv >> a & 1) << j for j, a in enumerate(axes))
-    deposit = np.zeros(64, dtype=np.int32)  # the inverse: the low bits of b on the axes of m, at 8 m + b
-    for m in range(8):
-        axes = [a for a in range(3) if m >> a & 1]
-        for b in range(8):
-            deposit[8 * m + b] = sum((b >> j & 1) << a for j, a in enumerate(axes))
+    axes = [[a for a in range(3) if m >> a & 1] for m in range(8)]  # the axes of each crossing mask m
+    # at 8 m + v: split byte v's bits on the axes of m moved down (compact), and the inverse (deposit)
+    compact = np.array([sum((v >> a & 1) << j for j, a in enumerate(axes[m])) for m in range(8) for v in range(8)],
+                       dtype=np.int32)
+    deposit = np.array([sum((v >> j & 1) << a for j, a in enumerate(axes[m])) for m in range(8) for v in range(8)],
+                       dtype=np.int32)
     host = {"compact": compact, "deposit": deposit, "spread": spread, "expand": expand,
             "rows_per_case": Q.ROWS_PER_CASE.astype(np.int32), "crossing": crossing.astype(np.int32),
             "popcount": np.array([bin(i).count("1") for i in range(256)], dtype=np.int32),
