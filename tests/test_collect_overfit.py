@@ -12,7 +12,7 @@ import torch
 from topomesh.geometry import shapes
 from topomesh.geometry.flexicubes import flexicubes
 from topomesh.geometry.grid import SparseGrid
-from topomesh.utils.artifacts import save_obj
+from topomesh.lit.artifacts import save_obj
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "scripts"))

@@ -28,8 +28,8 @@ import torch
 import trimesh
 from tqdm import tqdm
 
+from topomesh.metrics.fidelity import fidelity, sharp_fraction
 from topomesh.remesh.distance import KAPPA
-from topomesh.remesh.fidelity import fidelity, sharp_fraction
 from topomesh.remesh.io import load_mesh
 from topomesh.remesh.normalize import padding_voxels
 from topomesh.remesh.pipeline import DEFAULT_EPS, remesh

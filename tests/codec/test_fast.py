@@ -15,6 +15,8 @@ from tests.codec.test_fuzz import mutate, mutations
 from topomesh.codec import CodecError, decode, encode
 from topomesh.codec.container import HEADER
 from topomesh.geometry.dmc_grid import DMCGrid
+from topomesh.remesh import io as remesh_io
+from topomesh.remesh import pipeline as remesh_pipeline
 
 # levels: 1 bit, digits 3 a byte, 2 a byte, nibbles (few and many escapes), one byte (not a power of two),
 # two byte planes
@@ -73,10 +75,8 @@ def test_same_bytes_and_grid_as_the_reference(name, engine):
 
 @pytest.mark.parametrize("engine", FAST_ENGINES)
 def test_remeshed_surface_matches_the_reference(shared_meshes, engine):
-    pipeline = pytest.importorskip("topomesh.remesh.pipeline", reason="topomesh.remesh not available")
-    io = pytest.importorskip("topomesh.remesh.io", reason="topomesh.remesh.io not available")
-    verts, faces = io.load_mesh(shared_meshes / "fandisk.obj")
-    grid = pipeline.remesh(verts, faces, 64, device="cpu").dmc
+    verts, faces = remesh_io.load_mesh(shared_meshes / "fandisk.obj")
+    grid = remesh_pipeline.remesh(verts, faces, 64, device="cpu").dmc
     for levels in (5, 17, 1 << 10):
         ref = encode(grid, offset_levels=levels, engine="numpy")
         assert encode(grid, offset_levels=levels, engine=engine) == ref

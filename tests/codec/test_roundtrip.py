@@ -12,6 +12,8 @@ from tests.helpers import assert_valid_mesh
 from topomesh.codec import CodecError, decode, encode, info, sort_by_key
 from topomesh.codec import container as C
 from topomesh.geometry.dmc_grid import DMCGrid
+from topomesh.remesh import io as remesh_io
+from topomesh.remesh import pipeline as remesh_pipeline
 
 STAGES = [True, "zlib", "lzma", "none", False]
 
@@ -139,10 +141,8 @@ def test_lossless_stage_is_smaller_than_packed():
 
 
 def test_remeshed_shared_mesh_round_trip(shared_meshes):
-    pipeline = pytest.importorskip("topomesh.remesh.pipeline", reason="topomesh.remesh (issue 3) not available yet")
-    io = pytest.importorskip("topomesh.remesh.io", reason="topomesh.remesh.io not available yet")
-    verts, faces = io.load_mesh(shared_meshes / "fandisk.obj")
-    grid = pipeline.remesh(verts, faces, 64, device="cpu").dmc
+    verts, faces = remesh_io.load_mesh(shared_meshes / "fandisk.obj")
+    grid = remesh_pipeline.remesh(verts, faces, 64, device="cpu").dmc
     for stage in (True, False):
         back = decode(encode(grid, 10, stage))
         assert_round_trip(grid, back, 10)

@@ -8,8 +8,8 @@ import torch
 import trimesh
 
 from topomesh.data.procedural import cad_shape
+from topomesh.lit.artifacts import log_artifacts, render_comparison, save_glb, save_obj
 from topomesh.render import png_bytes
-from topomesh.utils.artifacts import log_artifacts, render_comparison, save_glb, save_obj
 
 
 @pytest.fixture

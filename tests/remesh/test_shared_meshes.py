@@ -6,7 +6,7 @@ import pytest
 
 from tests.conftest import meshes_dir
 from tests.remesh.conftest import check_closed, num_components
-from topomesh.remesh.fidelity import fidelity
+from topomesh.metrics.fidelity import fidelity
 from topomesh.remesh.io import load_mesh
 from topomesh.remesh.pipeline import remesh
 

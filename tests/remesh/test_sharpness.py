@@ -8,7 +8,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from tests.remesh.conftest import check_closed
-from topomesh.remesh.fidelity import dihedral_angles, sharp_fraction
+from topomesh.metrics.fidelity import dihedral_angles, sharp_fraction
 from topomesh.remesh.io import load_mesh
 from topomesh.remesh.pipeline import remesh
 

@@ -10,8 +10,8 @@ from scipy import ndimage
 from scipy.spatial import cKDTree
 
 from topomesh.remesh import bitgrid
+from topomesh.remesh.clean import clean_mesh
 from topomesh.remesh.distance import KAPPA, build_field
-from topomesh.remesh.prepare import prepare_mesh
 from topomesh.remesh.voxelize import voxelize_surface
 
 
@@ -103,7 +103,7 @@ def test_voxelisation_is_exact_enough():
 def test_linf_and_l2_distances_near_a_cube_corner(device):
     m = trimesh.creation.box(extents=(10.0, 10.0, 10.0))
     v = torch.as_tensor(m.vertices + 20.0, device=device)
-    clean = prepare_mesh(v, torch.as_tensor(m.faces, device=device), device)
+    clean = clean_mesh(v, torch.as_tensor(m.faces, device=device), device)
     eps = 1.0
     linf = build_field(clean, clean.verts, "linf", eps)
     l2 = build_field(clean, clean.verts, "l2", eps)

@@ -24,6 +24,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from topomesh.data import manifest as mf
+from topomesh.utils.files import atomic_write, sha256_bytes, sha256_file
 
 MESH_SUFFIXES = {".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".3mf", ".dae"}
 
@@ -144,13 +145,13 @@ def _prepare_item(item: Item, out: Path, settings: PrepareSettings, t0: float) -
     import numpy as np
 
     from topomesh import codec
+    from topomesh.metrics.fidelity import fidelity
     from topomesh.metrics.sampling import sample_surface
-    from topomesh.remesh.fidelity import fidelity
     from topomesh.remesh.io import load_mesh
     from topomesh.remesh.pipeline import DEFAULT_EPS, remesh
 
     src = Path(item.source)
-    source_sha = mf.sha256_file(src) if src.is_file() else None
+    source_sha = sha256_file(src) if src.is_file() else None
     verts, faces = load_mesh(src)
     t_load = time.perf_counter()
     eps = DEFAULT_EPS if settings.eps is None else settings.eps
@@ -168,13 +169,13 @@ def _prepare_item(item: Item, out: Path, settings: PrepareSettings, t0: float) -
     fid = fidelity(np.asarray(verts), np.asarray(faces), mv.numpy(), mfaces.numpy(), n=min(settings.samples, 20000),
                    seed=settings.seed)
     rel_dmc, rel_npz = f"{mf.ITEMS}/{item.id}.dmc", f"{mf.ITEMS}/{item.id}.npz"
-    mf.atomic_write(out / rel_dmc, blob)
-    mf.atomic_write(out / rel_npz, npz)
+    atomic_write(out / rel_dmc, blob)
+    atomic_write(out / rel_npz, npz)
     t_end = time.perf_counter()
     return {
         "id": item.id, "source": item.source, "source_sha256": source_sha,
-        "dmc": rel_dmc, "dmc_sha256": mf.sha256_bytes(blob), "dmc_bytes": len(blob),
-        "samples": rel_npz, "samples_sha256": mf.sha256_bytes(npz), "samples_bytes": len(npz),
+        "dmc": rel_dmc, "dmc_sha256": sha256_bytes(blob), "dmc_bytes": len(blob),
+        "samples": rel_npz, "samples_sha256": sha256_bytes(npz), "samples_bytes": len(npz),
         "res": settings.res, "remesher": settings.remesher, "eps": eps,
         "voxels": dmc.num_voxels, "verts": int(mv.shape[0]), "faces": int(mfaces.shape[0]),
         "input_verts": len(verts), "input_faces": len(faces),
@@ -207,7 +208,7 @@ def load_state(out: Path, settings: PrepareSettings) -> tuple[dict[str, dict], l
             raise ValueError(f"{out} was prepared with settings {old}, not {settings.identity()}: "
                              f"use another output folder")
     else:
-        mf.atomic_write(path, json.dumps(settings.identity(), indent=2, sort_keys=True).encode())
+        atomic_write(path, json.dumps(settings.identity(), indent=2, sort_keys=True).encode())
     for stale in out.rglob(".*.tmp-*"):  # partial files of a killed run
         stale.unlink(missing_ok=True)
     good, dropped = mf.verified_entries(out)

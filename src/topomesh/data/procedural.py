@@ -151,7 +151,7 @@ def cad_shapes(num: int, seed: int = 0, kinds: Sequence[str] | None = None) -> l
 
 def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray) -> None:
     """Plain OBJ text (fixed float format, so equal meshes give equal bytes), written atomically."""
-    from topomesh.data.manifest import atomic_write
+    from topomesh.utils.files import atomic_write
 
     lines = [f"v {x:.9g} {y:.9g} {z:.9g}" for x, y, z in verts]
     lines += [f"f {a + 1} {b + 1} {c + 1}" for a, b, c in faces]

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from topomesh.data import manifest as mf
 from topomesh.data.prepare import MESH_SUFFIXES, PrepareSettings, mesh_files, prepare_dataset
+from topomesh.utils.files import sha256_file
 
 
 class DataSourceError(ValueError):
@@ -35,7 +36,7 @@ def folder_digest(folder: Path, include: Sequence[str] | None = None) -> str:
     files = mesh_files(folder, include)
     for p in files:
         h.update(str(p.relative_to(folder)).encode())
-        h.update(mf.sha256_file(p).encode())
+        h.update(sha256_file(p).encode())
     if not files:
         what = f"matching {list(include)}" if include is not None else f"({', '.join(sorted(MESH_SUFFIXES))})"
         raise DataSourceError(f"{folder} holds no mesh file {what}")

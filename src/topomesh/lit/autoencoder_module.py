@@ -33,11 +33,11 @@ import torch
 from torchmetrics import MeanMetric
 
 from topomesh.data.collate import MeshBatch
+from topomesh.lit.artifacts import log_artifacts, render_comparison, save_glb, save_obj
 from topomesh.losses import TopoMeshLoss
 from topomesh.metrics import METRIC_KEYS, MeshMetrics
 from topomesh.models.autoencoder import AutoencoderOutput, MeshAutoencoder
 from topomesh.render import png_bytes
-from topomesh.utils.artifacts import log_artifacts, render_comparison, save_glb, save_obj
 
 LOGGED_METRICS = ("cd", "cd_l2", "f1", "f1_sharp", "anc", "precision", "recall", "accuracy", "completeness",
                   "num_meshes")  # num_meshes: how many meshes the means are over (all ranks)

@@ -29,11 +29,12 @@ from dataclasses import dataclass
 import torch
 import warp as wp
 
-from topomesh.remesh.prepare import CleanMesh
+from topomesh.remesh.clean import CleanMesh
 
 KAPPA = 2.0
 FEATURE_TOL = 1e-3  # grid units: Q this close to an edge / vertex counts as lying on it
-MODES = {"l2": 0, "linf": 1}
+DISTANCES = {"l2": 0, "linf": 1}  # the L2 / L∞ choice, as the warp struct stores it
+LINF = wp.constant(1)
 
 
 @wp.struct
@@ -47,7 +48,7 @@ class Surface:
     edge_faces: wp.array(dtype=wp.int32)
     vert_offsets: wp.array(dtype=wp.int32)
     vert_faces: wp.array(dtype=wp.int32)
-    linf: int
+    distance: int  # DISTANCES[name]
     kappa: float
     max_dist: float
     tol: float
@@ -74,7 +75,7 @@ def field(s: Surface, p: wp.vec3) -> wp.vec4:
     q = wp.mesh_query_point_no_sign(s.mesh, p, s.max_dist)
     if not q.result:
         far = s.max_dist
-        if s.linf != 0:
+        if s.distance == LINF:
             far = s.max_dist / s.kappa
         return wp.vec4(far, 0.0, 0.0, 0.0)
     f = q.face
@@ -84,7 +85,7 @@ def field(s: Surface, p: wp.vec3) -> wp.vec4:
     g = s.normals[f]
     if l2 > 1.0e-9:
         g = d / l2
-    if s.linf == 0:
+    if s.distance != LINF:
         return wp.vec4(l2, g[0], g[1], g[2])
     tri = s.tris[f]
     # feature of the closest face that holds Q: a vertex, else an edge, else its interior
@@ -165,12 +166,12 @@ class DistanceField:
     mesh: wp.Mesh
     device: str
     eps: float
-    mode: str
+    distance: str  # "l2" or "linf"
 
     @property
     def reach(self) -> float:
         """Grid units beyond which D >= eps for sure (the band's half width)."""
-        return KAPPA * self.eps if self.mode == "linf" else self.eps
+        return KAPPA * self.eps if self.distance == "linf" else self.eps
 
     def at_corners(self, corners: torch.Tensor) -> torch.Tensor:
         """(M,) float32 D at lattice corners (M, 3) int."""
@@ -211,10 +212,10 @@ class DistanceField:
         return pt, nrm
 
 
-def build_field(mesh: CleanMesh, grid_verts: torch.Tensor, mode: str, eps: float) -> DistanceField:
+def build_field(mesh: CleanMesh, grid_verts: torch.Tensor, distance: str, eps: float) -> DistanceField:
     """Distance field of ``mesh`` with vertices in grid units grid_verts (V, 3), on their device."""
-    if mode not in MODES:
-        raise ValueError(f"distance must be one of {sorted(MODES)}, got {mode!r}")
+    if distance not in DISTANCES:
+        raise ValueError(f"distance must be one of {sorted(DISTANCES)}, got {distance!r}")
     dev = str(grid_verts.device)
     v32 = grid_verts.to(torch.float32).contiguous()
     f32 = mesh.faces.to(torch.int32).contiguous()
@@ -233,10 +234,10 @@ def build_field(mesh: CleanMesh, grid_verts: torch.Tensor, mode: str, eps: float
     s.edge_faces = i32(mesh.edge_faces)
     s.vert_offsets = i32(mesh.vert_offsets)
     s.vert_faces = i32(mesh.vert_faces)
-    s.linf = MODES[mode]
+    s.distance = DISTANCES[distance]
     s.kappa = KAPPA
     # queries look one voxel beyond the envelope so that crossing brackets get real values
-    reach = KAPPA * eps if mode == "linf" else eps
+    reach = KAPPA * eps if distance == "linf" else eps
     s.max_dist = float(reach + 1.0)
     s.tol = FEATURE_TOL
-    return DistanceField(surface=s, mesh=wmesh, device=dev, eps=float(eps), mode=mode)
+    return DistanceField(surface=s, mesh=wmesh, device=dev, eps=float(eps), distance=distance)

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from topomesh.remesh.clean import check_arrays
 from topomesh.remesh.errors import MeshInputError
-from topomesh.remesh.prepare import check_arrays
 
 __all__ = ["MeshInputError", "load_mesh"]
 

@@ -41,8 +41,8 @@ from topomesh.geometry.dmc import dmc_topology, split_bits_from_quads
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.geometry.grid import SparseGrid, point_keys
 from topomesh.remesh import bitgrid, dual, normalize, voxelize
-from topomesh.remesh.distance import KAPPA, MODES, build_field
-from topomesh.remesh.prepare import prepare_mesh
+from topomesh.remesh.clean import clean_mesh
+from topomesh.remesh.distance import DISTANCES, KAPPA, build_field
 from topomesh.utils.warp_setup import init_warp
 
 DEFAULT_EPS = 0.75  # voxels: > 0.5 so that no sheet slips between lattice corners; small for fidelity
@@ -70,8 +70,8 @@ def check_params(res, distance: str, eps: float, crossing_iters: int = 4) -> Non
         raise ValueError(f"crossing_iters must be an integer >= 1, got {crossing_iters!r}")
     if not isinstance(res, int) or isinstance(res, bool) or not MIN_RES <= res <= MAX_RES:
         raise ValueError(f"res must be an integer in [{MIN_RES}, {MAX_RES}], got {res!r}")
-    if distance not in MODES:
-        raise ValueError(f"distance must be one of {sorted(MODES)}, got {distance!r}")
+    if distance not in DISTANCES:
+        raise ValueError(f"distance must be one of {sorted(DISTANCES)}, got {distance!r}")
     if not isinstance(eps, (int, float)) or not 0.5 < float(eps) <= 8.0:
         raise ValueError(f"eps must be in (0.5, 8] voxels (at 0.5 or less thin sheets can slip between grid "
                          f"corners), got {eps!r}")
@@ -135,7 +135,7 @@ def remesh(verts, faces, res: int = 256, distance: str = "linf", eps: float = DE
 def _remesh(verts, faces, res: int, distance: str, eps: float, dev: str, verbose: bool,
             crossing_iters: int) -> RemeshResult:
     clock = _Clock(dev, verbose)
-    mesh = prepare_mesh(verts, faces, dev)
+    mesh = clean_mesh(verts, faces, dev)
     clock.lap("prepare")
 
     reach = KAPPA * eps if distance == "linf" else eps

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import torch
 
-from topomesh.data.manifest import atomic_write
+from topomesh.utils.files import atomic_write
 
 
 def save_obj(path, verts: torch.Tensor, faces: torch.Tensor) -> Path:

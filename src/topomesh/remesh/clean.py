@@ -1,6 +1,6 @@
 """Input checks, cleaning and the adjacency the L∞ distance needs (pure torch, on the caller's device).
 
-``prepare_mesh`` turns user arrays into a ``CleanMesh``: vertices welded (exact duplicates merged,
+``clean_mesh`` turns user arrays into a ``CleanMesh``: vertices welded (exact duplicates merged,
 so triangle soups and split seams get shared edges), faces that are degenerate after welding
 (repeated index or zero area) dropped, and CSR tables from every vertex and every undirected edge
 to the faces through it. Bad input raises ``MeshInputError`` naming the problem.
@@ -85,7 +85,7 @@ def _csr(keys: torch.Tensor, values: torch.Tensor, n: int) -> tuple[torch.Tensor
     return offsets, values[order]
 
 
-def prepare_mesh(verts, faces, device: torch.device | str = "cpu") -> CleanMesh:
+def clean_mesh(verts, faces, device: torch.device | str = "cpu") -> CleanMesh:
     """Check, weld and clean a triangle mesh; see the module docstring.
 
     Args:
