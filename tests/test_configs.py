@@ -80,7 +80,11 @@ def test_remesher_options_instantiate(tmp_path, remesher):
     assert isinstance(r, Remesher) and r.distance == remesher
     dm = hydra.utils.instantiate(cfg.data)  # the data module remeshes at data.res with the remesher's settings
     s = dm.settings()
-    assert (s.res, s.remesher, s.eps) == (32, remesher, r.eps)
+    assert (s.res, s.distance, s.eps) == (32, remesher, r.eps)
+    # every remesher setting reaches preparation and its cache key, not only distance and eps
+    tuned = compose_cfg("train", tmp_path, [f"remesher={remesher}", "data.res=32", "remesher.crossing_iters=2"])
+    t = hydra.utils.instantiate(tuned.data).settings()
+    assert t.identity()["remesh"]["crossing_iters"] == 2 and t.identity() != s.identity()
 
 
 @pytest.mark.parametrize("data", options("data"))

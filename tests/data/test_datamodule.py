@@ -142,8 +142,8 @@ def test_cache_is_reused_and_keyed_by_content_and_settings(tmp_path, cache):
     assert len(mf.read_manifest(root)) == 2
     assert prepare_cached(src, s16, cache, "t", progress=False) == root  # same inputs: same folder, no work
     assert (root / mf.MANIFEST).read_bytes() == stamp
-    assert prepare_cached(src, PrepareSettings(res=16, samples=256, remesher="l2"), cache, "t",
-                          progress=False) != root
+    l2 = prepare_cached(src, PrepareSettings(res=16, samples=256, distance="l2"), cache, "t", progress=False)
+    assert l2 != root and l2.name.startswith("t-r16-l2-") and root.name.startswith("t-r16-linf-")
     first = sorted(src.glob("*.obj"))[0]
     first.write_text(first.read_text() + "\n# edited\n")
     assert prepare_cached(src, s16, cache, "t", progress=False) != root
@@ -169,6 +169,9 @@ def test_prepared_source_checks_its_settings(tmp_path, cache):
     assert ps.prepared_root(PrepareSettings(res=16, samples=1024), cache) == root
     with pytest.raises(DataSourceError, match="prepared with res=16 but the run asks for res=32"):
         ps.prepared_root(PrepareSettings(res=32), cache)
+    with pytest.raises(DataSourceError, match=r"prepared with remesher\.crossing_iters=4 but the run asks "
+                                              r"for remesher\.crossing_iters=2"):
+        ps.prepared_root(PrepareSettings(res=16, remesh_options={"crossing_iters": 2}), cache)
     (tmp_path / "empty").mkdir()
     with pytest.raises(DataSourceError, match=r"no manifest\.jsonl"):
         PreparedSource(str(tmp_path / "empty"))
@@ -294,3 +297,71 @@ def test_sampler_shards_disjointly_per_rank_and_resumes_on_another_world_size(n)
     assert list(one) == full  # the skip applies to one pass only
     with pytest.raises(ValueError, match="rank 2 out of range for 2 replicas"):
         EpochShuffleSampler(data, num_replicas=2, rank=2)
+
+
+def test_every_remesher_setting_reaches_the_remesh_call_and_the_cache_key(cache, monkeypatch):
+    """crossing_iters (like any output setting of the Remesher) changes the settings, the cache folder,
+    the remesh call and so the outputs; only res (data.res) and device do not come from the Remesher."""
+    import topomesh.remesh.pipeline as pipeline
+
+    seen = []
+    real = pipeline.remesh
+
+    def spy(*args, **kwargs):
+        seen.append(kwargs)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "remesh", spy)
+    dms = {iters: MeshDataModule(ProceduralSource(2, seed=5), res=16, remesher=Remesher(res=64, crossing_iters=iters),
+                                 cache_dir=str(cache), samples=256, holdout=False, progress=False)
+           for iters in (1, 4)}
+    assert dms[1].settings().identity() != dms[4].settings().identity()
+    roots = {}
+    for iters, dm in dms.items():
+        roots[iters] = dm.prepared_root()
+        assert len(seen) == 2 and all(k.get("crossing_iters") == iters and k["res"] == 16 for k in seen)
+        seen.clear()
+    assert roots[1] != roots[4]
+    shas = {i: [r["dmc_sha256"] for r in mf.read_manifest(roots[i])] for i in roots}
+    assert all(a != b for a, b in zip(shas[1], shas[4], strict=True))  # the setting changes every item
+
+
+def test_prepare_settings_carry_every_output_field_of_the_remesher():
+    import dataclasses
+
+    r = Remesher(res=64, distance="l2", eps=1, crossing_iters=3)
+    s = PrepareSettings.from_remesher(r, res=16, samples=64)
+    fields = {f.name for f in dataclasses.fields(Remesher)}
+    assert set(s.identity()["remesh"]) == fields - {"res", "device"}
+    assert s.make_remesher() == dataclasses.replace(r, res=16)  # the same remesher, at the data resolution
+    assert s.identity()["remesh"] == {"distance": "l2", "eps": 1.0, "crossing_iters": 3}
+    # explicit defaults and omitted ones are the same settings (the same cache folder)
+    assert PrepareSettings(res=16).identity() == PrepareSettings.from_remesher(Remesher(), res=16).identity()
+    assert PrepareSettings(res=16, eps=0.75).identity() == PrepareSettings(res=16).identity()
+    with pytest.raises(ValueError, match=r"unknown remesher settings \['nope'\]"):
+        PrepareSettings(remesh_options={"nope": 1})
+    with pytest.raises(ValueError, match="crossing_iters must be an integer >= 1"):
+        PrepareSettings(remesh_options={"crossing_iters": 0})
+    with pytest.raises(ValueError, match="distance has a setting of its own"):
+        PrepareSettings(remesh_options={"distance": "l2"})
+
+
+def test_a_new_remesher_field_flows_into_the_settings_without_a_change_in_data(monkeypatch):
+    """A field the Remesher gains (here a subclass with ``surface``) reaches the worker's remesher and
+    the identity; a settings.json written before it existed reads at its default."""
+    import dataclasses
+
+    from topomesh.data import prepare_types
+
+    @dataclasses.dataclass(frozen=True)
+    class Future(Remesher):
+        surface: str = "envelope"
+
+    monkeypatch.setattr(prepare_types, "remesher_class", lambda: Future)
+    s = PrepareSettings.from_remesher(Future(surface="true"), res=16)
+    assert s.make_remesher().surface == "true" and s.identity()["remesh"]["surface"] == "true"
+    assert s.identity() != PrepareSettings.from_remesher(Future(), res=16).identity()
+    before = {"res": 16, "samples": 32768, "seed": 0, "remesh": {"distance": "linf", "eps": 0.75, "crossing_iters": 4}}
+    assert PrepareSettings.from_identity(before).identity()["remesh"]["surface"] == "envelope"
+    with pytest.raises(ValueError, match=r"cannot be stored in settings\.json"):
+        PrepareSettings.from_remesher(Future(surface=object()), res=16).identity()

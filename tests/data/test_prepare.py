@@ -66,9 +66,49 @@ def test_broken_files_go_to_the_failures_log(tmp_path, shared_meshes):
 
 def test_settings_mismatch_is_refused(tmp_path, shared_meshes):
     src = _collection(tmp_path, shared_meshes, names=GOOD[1:2], broken=False)
-    prepare_dataset(src, tmp_path / "out", SETTINGS, workers=0, progress=False)
+    out = tmp_path / "out"
+    prepare_dataset(src, out, SETTINGS, workers=0, progress=False)
+    stored = json.loads((out / mf.SETTINGS).read_text())
+    assert stored["remesh"] == {"distance": "linf", "eps": 0.75, "crossing_iters": 4}  # every remesher setting
+    assert mf.read_manifest(out)[0]["remesh"] == stored["remesh"]
+    for other in (PrepareSettings(res=32, samples=512), PrepareSettings(res=16, samples=512, distance="l2"),
+                  PrepareSettings(res=16, samples=512, remesh_options={"crossing_iters": 2})):
+        with pytest.raises(ValueError, match="prepared with settings"):
+            prepare_dataset(src, out, other, workers=0, progress=False)
+
+
+def test_settings_of_the_first_release_still_read(tmp_path, shared_meshes):
+    """Before every remesher setting was stored, settings.json had the distance as ``remesher`` and
+    ``eps: null`` for the default; such a folder resumes with the same settings and refuses others."""
+    src = _collection(tmp_path, shared_meshes, names=GOOD[1:2], broken=False)
+    out = tmp_path / "out"
+    prepare_dataset(src, out, SETTINGS, workers=0, progress=False)
+    (out / mf.SETTINGS).write_text(json.dumps({"eps": None, "remesher": "linf", "res": 16, "samples": 512, "seed": 0}))
+    assert prepare_dataset(src, out, SETTINGS, workers=0, progress=False).skipped == 1
     with pytest.raises(ValueError, match="prepared with settings"):
-        prepare_dataset(src, tmp_path / "out", PrepareSettings(res=32, samples=512), workers=0, progress=False)
+        prepare_dataset(src, out, PrepareSettings(res=16, samples=512, distance="l2"), workers=0, progress=False)
+    (out / mf.SETTINGS).write_text(json.dumps({"res": 16}))
+    with pytest.raises(ValueError, match=r"unreadable settings of a prepared folder \(not the settings"):
+        prepare_dataset(src, out, SETTINGS, workers=0, progress=False)
+
+
+def test_cli_distance_and_its_deprecated_alias(tmp_path, shared_meshes, capsys):
+    from topomesh.cli.prepare import main
+
+    src = _collection(tmp_path, shared_meshes, names=GOOD[1:2], broken=False)
+    args = [str(src), "--res", "16", "--samples", "256", "--workers", "0", "--quiet"]
+    assert main([args[0], str(tmp_path / "new"), *args[1:], "--distance", "l2", "--remesh-option",
+                 "crossing_iters=2"]) == 0
+    assert "deprecated" not in capsys.readouterr().err
+    stored = json.loads((tmp_path / "new" / mf.SETTINGS).read_text())["remesh"]
+    assert (stored["distance"], stored["crossing_iters"]) == ("l2", 2)
+    assert main([args[0], str(tmp_path / "old"), *args[1:], "--remesher", "l2", "--remesh-option",
+                 "crossing_iters=2"]) == 0
+    assert "--remesher is deprecated: use --distance" in capsys.readouterr().err
+    new, old = mf.read_manifest(tmp_path / "new"), mf.read_manifest(tmp_path / "old")
+    assert [e["dmc_sha256"] for e in new] == [e["dmc_sha256"] for e in old]
+    assert main([args[0], str(tmp_path / "bad"), *args[1:], "--remesh-option", "nope=1"]) == 2
+    assert "unknown remesher settings ['nope']" in capsys.readouterr().err
 
 
 def test_listings(tmp_path):

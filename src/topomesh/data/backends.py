@@ -15,7 +15,8 @@ from concurrent.futures.process import BrokenProcessPool
 
 from tqdm import tqdm
 
-from topomesh.data.prepare import Item, PrepareSettings, prepare_item
+from topomesh.data.prepare_types import Item, PrepareSettings
+from topomesh.data.worker import prepare_item
 
 
 def _dead_worker(item: Item, exc: BaseException) -> dict:

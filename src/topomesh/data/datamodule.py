@@ -25,14 +25,13 @@ from torch.utils.data import DataLoader, DistributedSampler
 from topomesh.data import manifest as mf
 from topomesh.data.collate import MeshBatch, PaddedIndex, collate_meshes
 from topomesh.data.datasets import POINT_MODES, MeshDataset
-from topomesh.data.prepare import PrepareSettings
+from topomesh.data.prepare_types import PrepareSettings
 from topomesh.data.sources import DataSource, DataSourceError
+from topomesh.utils.resolution import check_resolution
 
 
 def check_res(res) -> int:
-    if isinstance(res, bool) or not isinstance(res, int) or res < 8 or res & (res - 1):
-        raise ValueError(f"data.res must be a power of two >= 8, got {res!r}")
-    return res
+    return check_resolution(res, "data.res")
 
 
 class EpochShuffleSampler(DistributedSampler):
@@ -116,8 +115,9 @@ class MeshDataModule(L.LightningDataModule):
         source: a ``sources.DataSource``.
         res: GT / encoder resolution (a power of two).
         limit: use at most the first ``limit`` items (by id) of the source; None: all.
-        remesher: a ``topomesh.remesh.pipeline.Remesher`` (its distance, eps and device are used; the
-            resolution is ``res``); None: the L-inf remesher with its default eps.
+        remesher: a ``topomesh.remesh.pipeline.Remesher``: every setting of it but its resolution (which
+            is ``res``) reaches the remesh and the cache key (``PrepareSettings.from_remesher``); None:
+            the default Remesher.
         cache_dir: where sources put generated meshes and prepared folders.
         batch_size, num_workers: of the loaders (val / test use ``eval_batch_size``).
         points, num_points: encoder input, see ``datasets.MeshDataset``.
@@ -156,10 +156,8 @@ class MeshDataModule(L.LightningDataModule):
     # -- preparation -------------------------------------------------------------------------------
 
     def settings(self, res: int | None = None) -> PrepareSettings:
-        r = self.remesher
-        return PrepareSettings(res=self.res if res is None else res, remesher=getattr(r, "distance", "linf"),
-                               eps=getattr(r, "eps", None), samples=self.samples,
-                               device=str(getattr(r, "device", "cpu")), seed=self.seed)
+        return PrepareSettings.from_remesher(self.remesher, res=self.res if res is None else res,
+                                             samples=self.samples, seed=self.seed)
 
     def prepared_root(self, res: int | None = None) -> Path:
         """The prepared folder at ``res`` (default: the current resolution), prepared if needed."""

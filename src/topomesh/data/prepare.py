@@ -18,39 +18,19 @@ import fnmatch
 import json
 import re
 import time
-import traceback
 from collections.abc import Iterable, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 
 from topomesh.data import manifest as mf
-from topomesh.utils.files import atomic_write, sha256_bytes, sha256_file
+from topomesh.data.backends import run_items
+from topomesh.data.prepare_types import Item, PrepareSettings
+from topomesh.data.worker import prepare_item
+from topomesh.remesh.io import MESH_SUFFIXES
+from topomesh.utils.files import atomic_write
 
-MESH_SUFFIXES = {".obj", ".ply", ".stl", ".off", ".glb", ".gltf", ".3mf", ".dae"}
-
-
-@dataclass(frozen=True)
-class PrepareSettings:
-    """How every item of a prepared folder is made (stored in ``settings.json``)."""
-
-    res: int = 512
-    remesher: str = "linf"
-    eps: float | None = None  # voxels; None = the remesher's default
-    samples: int = 32768  # surface samples per item for the encoder / evaluation
-    device: str = "cpu"
-    seed: int = 0
-
-    def identity(self) -> dict:
-        """The settings that change the outputs (not where they are computed)."""
-        d = asdict(self)
-        d.pop("device")
-        return d
-
-
-@dataclass(frozen=True)
-class Item:
-    id: str
-    source: str
+__all__ = ["Item", "PrepareReport", "PrepareSettings", "discover", "load_state", "mesh_files", "prepare_dataset",
+           "prepare_item"]
 
 
 def _safe_id(text: str) -> str:
@@ -127,64 +107,6 @@ def _read_listing(path: Path) -> Iterable[tuple[str, str]]:
         raise ValueError(f"{path}: unknown listing type {suffix!r} (use a folder, .txt, .csv or .json)")
 
 
-def prepare_item(item: Item, out: str, settings: PrepareSettings) -> dict:
-    """Remesh one item and write its outputs; returns its manifest record, or a failure record
-    (``{"failed": True, ...}``) for any error. Runs in a worker process or a Ray task."""
-    t0 = time.perf_counter()
-    try:
-        return _prepare_item(item, Path(out), settings, t0)
-    except Exception as exc:  # every failure is recorded, none stops the run
-        return {"failed": True, "id": item.id, "source": item.source, "error": type(exc).__name__,
-                "reason": str(exc) or type(exc).__name__, "trace": traceback.format_exc(limit=3)[-2000:],
-                "seconds": time.perf_counter() - t0}
-
-
-def _prepare_item(item: Item, out: Path, settings: PrepareSettings, t0: float) -> dict:
-    import io
-
-    import numpy as np
-
-    from topomesh import codec
-    from topomesh.metrics.fidelity import fidelity
-    from topomesh.metrics.sampling import sample_surface
-    from topomesh.remesh.io import load_mesh
-    from topomesh.remesh.pipeline import DEFAULT_EPS, remesh
-
-    src = Path(item.source)
-    source_sha = sha256_file(src) if src.is_file() else None
-    verts, faces = load_mesh(src)
-    t_load = time.perf_counter()
-    eps = DEFAULT_EPS if settings.eps is None else settings.eps
-    result = remesh(verts, faces, res=settings.res, distance=settings.remesher, eps=eps, device=settings.device)
-    dmc = result.dmc.to("cpu")
-    t_remesh = time.perf_counter()
-    blob = codec.encode(dmc)
-    mesh = dmc.to_mesh(world=True)
-    mv, mfaces = mesh.verts.double(), mesh.faces
-    samples = sample_surface(mv, mfaces, settings.samples, settings.seed)
-    points, normals = samples.points, samples.normals
-    buf = io.BytesIO()
-    np.savez(buf, points=points.numpy().astype(np.float32), normals=normals.numpy().astype(np.float32))
-    npz = buf.getvalue()
-    fid = fidelity(np.asarray(verts), np.asarray(faces), mv.numpy(), mfaces.numpy(), n=min(settings.samples, 20000),
-                   seed=settings.seed)
-    rel_dmc, rel_npz = f"{mf.ITEMS}/{item.id}.dmc", f"{mf.ITEMS}/{item.id}.npz"
-    atomic_write(out / rel_dmc, blob)
-    atomic_write(out / rel_npz, npz)
-    t_end = time.perf_counter()
-    return {
-        "id": item.id, "source": item.source, "source_sha256": source_sha,
-        "dmc": rel_dmc, "dmc_sha256": sha256_bytes(blob), "dmc_bytes": len(blob),
-        "samples": rel_npz, "samples_sha256": sha256_bytes(npz), "samples_bytes": len(npz),
-        "res": settings.res, "remesher": settings.remesher, "eps": eps,
-        "voxels": dmc.num_voxels, "verts": int(mv.shape[0]), "faces": int(mfaces.shape[0]),
-        "input_verts": len(verts), "input_faces": len(faces),
-        "timings": {"load": t_load - t0, "remesh": t_remesh - t_load, "write": t_end - t_remesh,
-                    "total": t_end - t0, "stages": result.timings},
-        "metrics": {k: float(v) for k, v in asdict(fid).items()},
-    }
-
-
 @dataclass
 class PrepareReport:
     """What a run did."""
@@ -203,7 +125,11 @@ def load_state(out: Path, settings: PrepareSettings) -> tuple[dict[str, dict], l
     out.mkdir(parents=True, exist_ok=True)
     path = out / mf.SETTINGS
     if path.exists():
-        old = json.loads(path.read_text())
+        try:  # a settings.json of an older version is read in today's terms
+            old = PrepareSettings.from_identity(json.loads(path.read_text())).identity()
+        except (ValueError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{path}: unreadable settings of a prepared folder ({exc}): use another output "
+                             f"folder") from exc
         if old != settings.identity():
             raise ValueError(f"{out} was prepared with settings {old}, not {settings.identity()}: "
                              f"use another output folder")
@@ -221,8 +147,6 @@ def prepare_dataset(src, out, settings: PrepareSettings, *, workers: int = 1, ba
                     include: Sequence[str] | None = None) -> PrepareReport:
     """Prepare every item of ``src`` (those matching ``include``, see ``discover``) into ``out`` (see the
     module docstring)."""
-    from topomesh.data.backends import run_items
-
     t0 = time.perf_counter()
     out = Path(out)
     items = discover(src, include)

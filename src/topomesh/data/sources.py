@@ -1,5 +1,5 @@
-"""Where a training set comes from: each source turns (resolution, remesher settings) into a
-prepared folder (``topomesh.data.manifest`` layout) that the data module reads.
+"""Where a training set comes from: each source turns ``PrepareSettings`` (resolution, remesher
+settings) into a prepared folder (``topomesh.data.manifest`` layout) that the data module reads.
 
 ``ProceduralSource``   CAD-like shapes generated in code (``procedural``), then prepared.
 ``MeshFolderSource``   any folder of meshes, prepared into a cache keyed by its files' SHA-256,
@@ -21,7 +21,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from topomesh.data import manifest as mf
-from topomesh.data.prepare import MESH_SUFFIXES, PrepareSettings, mesh_files, prepare_dataset
+from topomesh.data.prepare import PrepareSettings, mesh_files, prepare_dataset
+from topomesh.remesh.io import MESH_SUFFIXES
 from topomesh.utils.files import sha256_file
 
 
@@ -38,22 +39,24 @@ def folder_digest(folder: Path, include: Sequence[str] | None = None) -> str:
         h.update(str(p.relative_to(folder)).encode())
         h.update(sha256_file(p).encode())
     if not files:
-        what = f"matching {list(include)}" if include is not None else f"({', '.join(sorted(MESH_SUFFIXES))})"
+        what = f"matching {list(include)}" if include is not None else f"({', '.join(MESH_SUFFIXES)})"
         raise DataSourceError(f"{folder} holds no mesh file {what}")
     return h.hexdigest()
 
 
 def settings_digest(settings: PrepareSettings) -> str:
+    """SHA-256 of everything that changes the prepared outputs (``PrepareSettings.identity``: every
+    remesher setting included)."""
     return hashlib.sha256(json.dumps(settings.identity(), sort_keys=True).encode()).hexdigest()
 
 
 def prepare_cached(folder: Path, settings: PrepareSettings, cache_dir: Path, name: str, *, workers: int = 0,
                    progress: bool = True, include: Sequence[str] | None = None) -> Path:
     """Prepare the meshes of ``folder`` (those matching the glob patterns ``include``) into
-    ``cache_dir/prepared/<name>-r<res>-<remesher>-<key>`` (key: the selected files' content digest and
-    the settings) and return that folder."""
+    ``cache_dir/prepared/<name>-r<res>-<distance>-<key>`` (key: the selected files' content digest and
+    the settings' identity) and return that folder."""
     key = hashlib.sha256((folder_digest(folder, include) + settings_digest(settings)).encode()).hexdigest()[:16]
-    out = Path(cache_dir) / "prepared" / f"{name}-r{settings.res}-{settings.remesher}-{key}"
+    out = Path(cache_dir) / "prepared" / f"{name}-r{settings.res}-{settings.distance}-{key}"
     report = prepare_dataset(folder, out, settings, workers=workers, progress=progress, include=include)
     if report.total and report.failed == report.total - report.skipped and not mf.read_manifest(out):
         failures = mf.current_failures(out, set())
@@ -132,7 +135,8 @@ class MeshFolderSource(DataSource):
 
 class PreparedSource(DataSource):
     """An existing prepared folder. Its ``settings.json`` must match the requested resolution and
-    remesher (a prepared folder holds one resolution)."""
+    every remesher setting (a prepared folder holds one resolution); the number of samples stored
+    per item and their seed may differ."""
 
     def __init__(self, root: str):
         self.root = Path(root).expanduser()
@@ -145,12 +149,17 @@ class PreparedSource(DataSource):
     def prepared_root(self, settings, cache_dir, *, workers=0, progress=True) -> Path:
         path = self.root / mf.SETTINGS
         if path.is_file():
-            have = json.loads(path.read_text())
-            for key in ("res", "remesher"):
-                want = settings.identity()[key]
-                if key in have and have[key] != want:
-                    raise DataSourceError(f"{self.root} was prepared with {key}={have[key]!r} but the run asks for "
-                                          f"{key}={want!r}: set data.res / remesher to match, or prepare again")
+            try:
+                have = PrepareSettings.from_identity(json.loads(path.read_text())).identity()
+            except ValueError as exc:
+                raise DataSourceError(f"{path}: {exc}") from exc
+            want = settings.identity()
+            pairs = [("res", have["res"], want["res"])]
+            pairs += [(f"remesher.{k}", have["remesh"].get(k), v) for k, v in want["remesh"].items()]
+            for key, old, new in pairs:
+                if old != new:
+                    raise DataSourceError(f"{self.root} was prepared with {key}={old!r} but the run asks for "
+                                          f"{key}={new!r}: set data.res / remesher to match, or prepare again")
         return self.root
 
     def describe(self) -> str:

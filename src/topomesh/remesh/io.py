@@ -17,7 +17,11 @@ import numpy as np
 from topomesh.remesh.clean import check_arrays
 from topomesh.remesh.errors import MeshInputError
 
-__all__ = ["MeshInputError", "load_mesh"]
+__all__ = ["MESH_SUFFIXES", "MeshInputError", "load_mesh"]
+
+# The mesh file types topomesh reads (``load_mesh``) and writes (through trimesh, with the project's
+# dependencies): the one list that folder scans, listings and output checks use.
+MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 
 
 def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
