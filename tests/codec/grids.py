@@ -54,3 +54,35 @@ def offsets_out_of_cell(grid: DMCGrid, fraction: float = 0.1, seed: int = 0) -> 
     pick = torch.from_numpy(rng.random(rows.shape) < fraction) & rows
     verts[pick] += torch.tensor([1.3, -0.2, 0.05])
     return DMCGrid(grid.res, grid.coords, grid.corner_occ, verts, grid.split_bits, grid.origin, grid.voxel_size)
+
+
+def shuffled(grid: DMCGrid, seed: int = 0) -> DMCGrid:
+    """The same voxels in a random order."""
+    perm = torch.randperm(grid.num_voxels, generator=torch.Generator().manual_seed(seed))
+    return DMCGrid(grid.res, grid.coords[perm], grid.corner_occ[perm], grid.verts[perm], grid.split_bits[perm],
+                   grid.origin, grid.voxel_size)
+
+
+def disagreeing_corners(grid: DMCGrid) -> DMCGrid:
+    """Five voxels whose corner 7 disagrees with their neighbours' (stored with FLAG_RAW_OCCUPANCY)."""
+    occ = grid.corner_occ.clone()
+    occ[:5, 7] = ~occ[:5, 7]
+    return DMCGrid(grid.res, grid.coords, occ, grid.verts, grid.split_bits, grid.origin, grid.voxel_size)
+
+
+def one_voxel() -> DMCGrid:
+    g = random_grid(2, res=3)
+    return DMCGrid(g.res, g.coords[:1], g.corner_occ[:1], g.verts[:1], g.split_bits[:1], g.origin, g.voxel_size)
+
+
+# grids that take every path of the engines: voxel order, resolutions, split bits, exceptions, flags
+GRIDS = {
+    "torus": lambda: shape_grid("torus"),
+    "two_spheres_shuffled": lambda: shuffled(shape_grid("two_spheres", res=20)),
+    "box_res_not_power_of_two": lambda: shape_grid("box", res=13),
+    "random": lambda: random_grid(0),
+    "random_all_split_bits": lambda: shuffled(random_grid(1, res=7, all_split_bits=True), 1),
+    "outside_cell": lambda: offsets_out_of_cell(shape_grid("torus", res=16)),
+    "disagreeing_corners": lambda: disagreeing_corners(shape_grid("torus", res=12)),
+    "one_voxel": one_voxel,
+}

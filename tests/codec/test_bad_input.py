@@ -2,37 +2,31 @@
 
 from __future__ import annotations
 
-import struct
-import zlib
-
 import numpy as np
 import pytest
 import torch
 import zstandard
 from tests.codec.grids import shape_grid
+from tests.codec.helpers import (
+    OFF_COMPRESSOR,
+    OFF_EXC,
+    OFF_FLAGS,
+    OFF_LAYOUT,
+    OFF_LEVELS,
+    OFF_N,
+    OFF_RES,
+    OFF_ROWS,
+    OFF_SIZE,
+    OFF_VERSION,
+    OFF_VOXEL_SIZE,
+    reseal,
+    set_header,
+    with_size,
+)
 
 from topomesh.codec import CodecError, decode, encode, info
 from topomesh.codec.container import ENTRY, HEADER
 from topomesh.geometry.dmc_grid import DMCGrid
-
-
-def reseal(data: bytes | bytearray) -> bytes:
-    """Recompute the CRC trailer, so that a mutation reaches the checks behind the checksum."""
-    body = bytes(data[:-4])
-    return body + struct.pack("<I", zlib.crc32(body))
-
-
-def with_size(data: bytes) -> bytes:
-    """Rewrite the file-size field and the CRC after splicing streams."""
-    b = bytearray(data)
-    struct.pack_into("<Q", b, OFF_SIZE, len(b))
-    return reseal(b)
-
-
-def set_header(data: bytes, offset: int, fmt: str, value) -> bytes:
-    b = bytearray(data)
-    struct.pack_into(fmt, b, offset, value)
-    return reseal(b)
 
 
 @pytest.fixture(scope="module")
@@ -40,11 +34,6 @@ def files() -> dict[str, bytes]:
     grid = shape_grid("torus", res=16)
     return {"zstd": encode(grid, 8), "packed": encode(grid, 8, False), "lzma": encode(grid, 8, "lzma"),
             "zlib": encode(grid, 8, "zlib")}
-
-
-# header field offsets (see container.HEADER)
-OFF_VERSION, OFF_LAYOUT, OFF_COMPRESSOR, OFF_FLAGS, OFF_LEVELS = 4, 6, 7, 8, 10
-OFF_RES, OFF_N, OFF_ROWS, OFF_EXC, OFF_SIZE, OFF_VOXEL_SIZE = 14, 18, 26, 34, 42, 74
 
 
 @pytest.mark.parametrize("kind", ["zstd", "packed", "lzma", "zlib"])

@@ -1,5 +1,5 @@
-"""The fast engines, warp kernels (``fast_morton``) and tensor ops (``torch_morton_*``, on the CPU here),
-against the numpy reference: the same bytes from the same grid, the same grid from the same bytes,
+"""The fast engines, warp kernels (``engine_warp``) and tensor ops (``engine_torch``, on the CPU here),
+against the numpy reference (``engine_numpy``): the same bytes from the same grid, the same grid from the same bytes,
 and the same verdict on damaged files."""
 
 from __future__ import annotations
@@ -8,9 +8,8 @@ import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from tests.codec.grids import offsets_out_of_cell, random_grid, shape_grid
-from tests.codec.test_bad_input import with_size
-from tests.codec.test_fuzz import mutate, mutations
+from tests.codec.grids import GRIDS, offsets_out_of_cell, random_grid, shape_grid, shuffled
+from tests.codec.helpers import assert_refuses_invalid_grids, assert_same_grid, mutate, mutations, with_size
 
 from topomesh.codec import CodecError, decode, encode
 from topomesh.codec.container import HEADER
@@ -21,44 +20,6 @@ from topomesh.remesh import pipeline as remesh_pipeline
 # levels: 1 bit, digits 3 a byte, 2 a byte, nibbles (few and many escapes), one byte (not a power of two),
 # two byte planes
 LEVELS = [2, 5, 16, 17, 40, 300, 1 << 10, 1 << 16]
-
-
-def shuffled(grid: DMCGrid, seed: int = 0) -> DMCGrid:
-    perm = torch.randperm(grid.num_voxels, generator=torch.Generator().manual_seed(seed))
-    return DMCGrid(grid.res, grid.coords[perm], grid.corner_occ[perm], grid.verts[perm], grid.split_bits[perm],
-                   grid.origin, grid.voxel_size)
-
-
-def disagreeing_corners(grid: DMCGrid) -> DMCGrid:
-    occ = grid.corner_occ.clone()
-    occ[:5, 7] = ~occ[:5, 7]
-    return DMCGrid(grid.res, grid.coords, occ, grid.verts, grid.split_bits, grid.origin, grid.voxel_size)
-
-
-GRIDS = {
-    "torus": lambda: shape_grid("torus"),
-    "two_spheres_shuffled": lambda: shuffled(shape_grid("two_spheres", res=20)),
-    "box_res_not_power_of_two": lambda: shape_grid("box", res=13),
-    "random": lambda: random_grid(0),
-    "random_all_split_bits": lambda: shuffled(random_grid(1, res=7, all_split_bits=True), 1),
-    "outside_cell": lambda: offsets_out_of_cell(shape_grid("torus", res=16)),
-    "disagreeing_corners": lambda: disagreeing_corners(shape_grid("torus", res=12)),
-    "one_voxel": lambda: _one_voxel(),
-}
-
-
-def _one_voxel() -> DMCGrid:
-    g = random_grid(2, res=3)
-    return DMCGrid(g.res, g.coords[:1], g.corner_occ[:1], g.verts[:1], g.split_bits[:1], g.origin, g.voxel_size)
-
-
-def assert_same_grid(a: DMCGrid, b: DMCGrid) -> None:
-    assert (a.res, a.origin, a.voxel_size) == (b.res, b.origin, b.voxel_size)
-    for field in ("coords", "corner_occ", "verts", "split_bits"):
-        x, y = getattr(a, field), getattr(b, field)
-        assert x.dtype == y.dtype and torch.equal(x, y), field
-
-
 FAST_ENGINES = ["warp", "torch"]  # the compiled CPU kernels and the tensor ops (here on the CPU)
 
 
@@ -104,25 +65,6 @@ def test_int32_coords_and_float64_verts_take_their_paths():
     as_double = DMCGrid(grid.res, grid.coords, grid.corner_occ, grid.verts.double(), grid.split_bits)
     for g in (as_int32, as_double):
         assert encode(g, 6) == encode(g, 6, engine="numpy")
-
-
-def assert_refuses_invalid_grids(grid: DMCGrid, engine: str) -> None:
-    """Duplicates, coordinates outside the grid, NaN vertices and a wrong dtype: each a CodecError."""
-    fields = (grid.coords, grid.corner_occ, grid.verts, grid.split_bits)
-    with pytest.raises(CodecError, match="3 duplicate"):
-        encode(DMCGrid(grid.res, *(torch.cat([t, t[:3]]) for t in fields)), 6, engine=engine)
-    with pytest.raises(CodecError, match=r"lie in \[0, 5\)"):
-        encode(DMCGrid(5, *fields), 6, engine=engine)
-    negative = grid.coords.clone()
-    negative[0, 0] = -1
-    with pytest.raises(CodecError, match=rf"lie in \[0, {grid.res}\)"):
-        encode(DMCGrid(grid.res, negative, *fields[1:]), 6, engine=engine)
-    nan = grid.verts.clone()
-    nan[0, 0, 1] = float("nan")
-    with pytest.raises(CodecError, match="NaN"):
-        encode(DMCGrid(grid.res, grid.coords, grid.corner_occ, nan, grid.split_bits), 6, engine=engine)
-    with pytest.raises(CodecError, match="corner_occ must be a bool"):
-        encode(DMCGrid(grid.res, grid.coords, grid.corner_occ.int(), grid.verts, grid.split_bits), 6, engine=engine)
 
 
 @pytest.mark.parametrize("engine", [*FAST_ENGINES, "numpy"])
@@ -198,23 +140,23 @@ def test_forked_worker_runs_its_own_threads():
 
 
 def test_grids_beyond_the_kernels_limit_take_the_numpy_path(monkeypatch):
-    from topomesh.codec import fast_morton
+    from topomesh.codec.engine_warp import layout_morton as warp_morton
 
     grid = shape_grid("torus", res=12)
     data = encode(grid, 7)
-    monkeypatch.setattr(fast_morton, "MAX_VOXELS", grid.num_voxels - 1)
+    monkeypatch.setattr(warp_morton, "MAX_VOXELS", grid.num_voxels - 1)
 
     def no_kernels(*args):
         raise AssertionError("a kernel was launched")
 
-    monkeypatch.setattr(fast_morton, "_launch", no_kernels)
+    monkeypatch.setattr(warp_morton, "_launch", no_kernels)
     assert encode(grid, 7) == data
     assert_same_grid(decode(data), decode(data, engine="numpy"))
 
 
 def test_auto_engine_uses_numpy_where_warp_cannot_run_cpu_kernels(monkeypatch):
     """A CUDA-only warp install (no CPU compiler) must still read and write .dmc files."""
-    from topomesh.codec import fast_morton
+    from topomesh.codec.engine_warp import layout_morton as warp_morton
     from topomesh.utils import warp_setup
 
     grid = shape_grid("torus", res=16)
@@ -224,8 +166,8 @@ def test_auto_engine_uses_numpy_where_warp_cannot_run_cpu_kernels(monkeypatch):
     def no_kernels(*args, **kwargs):
         raise AssertionError("the warp path ran without a CPU backend")
 
-    monkeypatch.setattr(fast_morton, "write", no_kernels)
-    monkeypatch.setattr(fast_morton, "read", no_kernels)
+    monkeypatch.setattr(warp_morton, "write", no_kernels)
+    monkeypatch.setattr(warp_morton, "read", no_kernels)
     assert encode(grid) == want
     back = decode(want)
     assert torch.equal(back.coords, decode(want, engine="numpy").coords)

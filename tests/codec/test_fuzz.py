@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from tests.codec.grids import random_grid, shape_grid
-from tests.codec.test_bad_input import reseal, with_size
+from tests.codec.helpers import mutate, mutations, reseal, with_size
 
 from topomesh.codec import CodecError, decode, encode
 from topomesh.codec.container import HEADER
@@ -22,31 +22,6 @@ def seeds() -> list[bytes]:
     torus, rand = shape_grid("torus", res=8), random_grid(0, res=4, all_split_bits=True)
     return [encode(torus, 5), encode(torus, 9, False), encode(rand, 3, "zlib"), encode(rand, 12, "lzma"),
             encode(rand, 4, "none"), encode(rand, 2, True), encode(torus, lossless_stage=False, offset_levels=300)]
-
-
-def mutations():
-    flip = st.tuples(st.just("flip"), st.integers(0, 10**6), st.integers(0, 7))
-    put = st.tuples(st.just("put"), st.integers(0, 10**6), st.integers(0, 255))
-    cut = st.tuples(st.just("cut"), st.integers(0, 10**6), st.just(0))
-    grow = st.tuples(st.just("insert"), st.integers(0, 10**6), st.integers(0, 255))
-    return st.lists(st.one_of(flip, put, cut, grow), min_size=1, max_size=4)
-
-
-def mutate(data: bytes, ops) -> bytearray:
-    b = bytearray(data)
-    for op, pos, val in ops:
-        if not b:
-            break
-        pos %= len(b)
-        if op == "flip":
-            b[pos] ^= 1 << val
-        elif op == "put":
-            b[pos] = val
-        elif op == "cut":
-            del b[pos:]
-        else:
-            b.insert(pos, val)
-    return b
 
 
 def decodes_or_refuses(data: bytes) -> None:

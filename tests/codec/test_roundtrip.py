@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 from tests.codec.grids import offsets_out_of_cell, random_grid, shape_grid, used_rows
-from tests.codec.test_fast import assert_same_grid
+from tests.codec.helpers import assert_same_grid
 from tests.helpers import assert_valid_mesh
 
 from topomesh.codec import CodecError, decode, encode, info, sort_by_key
@@ -180,7 +180,7 @@ def test_version_1_files_still_decode(engine):
     a version 1 header with version 2's nibble flag is refused."""
     from dataclasses import replace
 
-    from topomesh.codec import bitpack
+    from topomesh.codec.engine_numpy import bitpack
 
     grid = shape_grid("torus", res=16)
     current = encode(grid, offset_levels=24)

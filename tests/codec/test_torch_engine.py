@@ -1,4 +1,4 @@
-"""The tensor-op engine (``torch_morton_write`` / ``torch_morton_read``) beyond ``test_fast``'s checks
+"""The tensor-op engine (``engine_torch``) beyond ``test_fast``'s checks
 against the reference: random grids, the dtypes a grid may come in, and the GPU (marked gpu): a CUDA
 grid encoded on its device, a file decoded onto one, both giving the reference's bytes and grid."""
 
@@ -8,8 +8,8 @@ import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from tests.codec.grids import offsets_out_of_cell, random_grid, shape_grid
-from tests.codec.test_fast import GRIDS, assert_refuses_invalid_grids, assert_same_grid, shuffled
+from tests.codec.grids import GRIDS, offsets_out_of_cell, random_grid, shape_grid, shuffled
+from tests.codec.helpers import assert_refuses_invalid_grids, assert_same_grid
 
 from topomesh.codec import decode, encode
 from topomesh.geometry.dmc_grid import DMCGrid
@@ -67,10 +67,10 @@ def test_cuda_encode_and_decode_match_the_reference(name, levels):
 @pytest.mark.gpu
 @needs_cuda
 def test_cuda_grids_are_checked_on_the_gpu(monkeypatch):
-    from topomesh.codec import fast_morton
+    from topomesh.codec.engine_warp import layout_morton as warp_morton
 
     def no_cpu_kernels(*args, **kwargs):
         raise AssertionError("the warp CPU path ran for a CUDA grid")
 
-    monkeypatch.setattr(fast_morton, "write", no_cpu_kernels)
+    monkeypatch.setattr(warp_morton, "write", no_cpu_kernels)
     assert_refuses_invalid_grids(on(shape_grid("box", res=9), "cuda"), "auto")

@@ -5,10 +5,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from topomesh.codec import bitpack, occupancy, octree
+from topomesh.codec import tables
+from topomesh.codec.engine_numpy import bitpack, occupancy, octree
+from topomesh.codec.engine_numpy.morton import morton_decode, morton_encode
+from topomesh.codec.engine_numpy.quantize import fold_residual, unfold_residual
 from topomesh.codec.errors import CodecError
-from topomesh.codec.morton import morton_decode, morton_encode
-from topomesh.codec.quantize import fold_residual, unfold_residual
 
 
 def test_morton_round_trip_and_order():
@@ -23,14 +24,14 @@ def test_octree_round_trip(res):
     rng = np.random.default_rng(res)
     c = np.unique(rng.integers(0, res, (min(500, res**3), 3)), axis=0)
     codes = np.sort(morton_encode(c))
-    masks = octree.encode_octree(codes, octree.octree_levels(res))
-    coords, context = octree.decode_octree(masks, octree.octree_levels(res), codes.shape[0])
+    masks = octree.encode_octree(codes, tables.octree_levels(res))
+    coords, context = octree.decode_octree(masks, tables.octree_levels(res), codes.shape[0])
     assert np.array_equal(morton_encode(coords), codes)
     assert np.array_equal(context, occupancy.block_context(codes))
     with pytest.raises(CodecError):
-        octree.decode_octree(masks[:-1], octree.octree_levels(res), codes.shape[0])
+        octree.decode_octree(masks[:-1], tables.octree_levels(res), codes.shape[0])
     with pytest.raises(CodecError):
-        octree.decode_octree(masks, octree.octree_levels(res), codes.shape[0] + 1)
+        octree.decode_octree(masks, tables.octree_levels(res), codes.shape[0] + 1)
 
 
 def test_block_occupancy_round_trip_on_a_consistent_field():
@@ -48,7 +49,7 @@ def test_block_occupancy_round_trip_on_a_consistent_field():
     ctx = occupancy.block_context(codes)
     data = occupancy.encode_occupancy(case, ctx)
     assert np.array_equal(occupancy.decode_occupancy(data, ctx), case)
-    owned_in_stream = occupancy._tables()[0][ctx][np.argsort(ctx.astype(np.uint16), kind="stable")]
+    owned_in_stream = tables.occupancy_tables()[0][ctx][np.argsort(ctx.astype(np.uint16), kind="stable")]
     flipped = bytearray(data)
     flipped[int(np.flatnonzero(owned_in_stream != 255)[0])] = 255  # set bits that voxel does not own
     with pytest.raises(CodecError, match="owns"):
@@ -61,7 +62,7 @@ def test_residual_fold_and_digit_packing(levels):
     q, p = rng.integers(0, levels, (400, 3)), rng.integers(0, levels, (400, 3))
     z = fold_residual(q.astype(np.int32), p.astype(np.int32), levels)
     assert int(z.max()) < levels and np.array_equal(unfold_residual(z, p.astype(np.int32), levels), q)
-    if bitpack.digits_per_byte(levels) > 1:
+    if tables.digits_per_byte(levels) > 1:
         flat = z.reshape(-1)
         for n in (0, 1, flat.shape[0] - 1):
             assert np.array_equal(bitpack.unpack_digits(bitpack.pack_digits(flat[:n], levels), n, levels), flat[:n])

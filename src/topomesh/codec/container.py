@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import zstandard
 
 from topomesh.codec.errors import CodecError
-from topomesh.codec.quantize import MAX_LEVELS
+from topomesh.codec.tables import MAX_LEVELS
 
 MAGIC = b"TDMC"
 FORMAT_VERSION = 2  # 2: FLAG_NIBBLE_RESIDUALS; version 1 files (without it) are read as well
@@ -59,7 +59,7 @@ STREAMS = {
 }
 FLAG_ALL_SPLIT_BITS = 1
 FLAG_RAW_OCCUPANCY = 2
-FLAG_NIBBLE_RESIDUALS = 4  # version 2: the offsets stream is nibble-coded (``bitpack.pack_nibbles``)
+FLAG_NIBBLE_RESIDUALS = 4  # version 2: the offsets stream is nibble-coded (``engine_numpy.bitpack.pack_nibbles``)
 _ZSTD_MAX_WINDOW = 1 << 27  # 128 MiB: the most any of our frames may ask the decoder to hold
 _ZSTD_MT_BYTES, _ZSTD_JOB = 1 << 21, 1 << 20  # streams from 2 MiB up are compressed in 1 MiB jobs
 _PARALLEL_BYTES = 1 << 18  # below this, a thread hand-off costs more than it saves
@@ -67,8 +67,8 @@ _POOL: tuple[int, ThreadPoolExecutor] | None = None
 
 
 def thread_pool() -> ThreadPoolExecutor:
-    """The codec's two worker threads (streams compressed side by side, ``fast_morton``'s passes: zstd
-    and warp's CPU launches release the GIL), one pool per process: a forked data-loader worker
+    """The codec's two worker threads (streams compressed side by side, ``engine_warp``'s passes:
+    zstd and warp's CPU launches release the GIL), one pool per process: a forked data-loader worker
     does not inherit its parent's threads, so it starts its own."""
     global _POOL
     if _POOL is None or _POOL[0] != os.getpid():

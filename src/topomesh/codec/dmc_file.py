@@ -2,7 +2,7 @@
 
 What is kept:
     coordinates, corner occupancy, split bits, res, origin, voxel_size: exactly;
-    vertices: each stored row (``quantize``) within half a quantisation step, ``1 / (2 L)`` voxel per
+    vertices: each stored row (``engine_numpy.quantize``) within half a quantisation step, ``1 / (2 L)`` voxel per
     coordinate with L = 2**offset_bits levels (or ``offset_levels``); rows outside their voxel's cell
     exactly to float32. The per-voxel group count is not stored: the number of rows of a voxel
     follows from its corner case.
@@ -10,6 +10,9 @@ What is kept:
 Voxel order: the packed layout (``lossless_stage=False``) keeps the caller's order; the lossless
 stage sorts voxels in Morton order and decoding returns them in that order (compare grids by voxel
 key, see ``sort_by_key``).
+
+Which engine runs when: see the package docstring (``topomesh.codec``); ``engine="auto"`` is decided
+by ``_check_engine``.
 """
 
 from __future__ import annotations
@@ -21,11 +24,14 @@ import numpy as np
 import torch
 
 from topomesh.codec import container as C
-from topomesh.codec import fast_morton, layout_morton, layout_packed
-from topomesh.codec.bitpack import MAX_NIBBLE_LEVELS
+from topomesh.codec.engine_numpy import layout_morton, layout_packed
+from topomesh.codec.engine_numpy.records import grid_from_records, records_from_grid
+from topomesh.codec.engine_torch import layout_morton_read as torch_read
+from topomesh.codec.engine_torch import layout_morton_write as torch_write
+from topomesh.codec.engine_warp import layout_morton as warp_morton
 from topomesh.codec.errors import CodecError
-from topomesh.codec.quantize import MAX_LEVELS, MAX_OFFSET_BITS
-from topomesh.codec.records import check_normalisation, grid_from_records, records_from_grid
+from topomesh.codec.grid_fields import check_normalisation
+from topomesh.codec.tables import MAX_LEVELS, MAX_NIBBLE_LEVELS, MAX_OFFSET_BITS
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.geometry.grid import MAX_RES, point_keys
 
@@ -104,11 +110,11 @@ def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = Tr
         offset_levels: quantisation levels per coordinate, 2..65536, instead of ``2**offset_bits``
             (a step of 1/levels voxel, to match an error budget between two bit depths).
         level: compressor level (zstd default 3, up to 22; zlib/lzma default 6).
-        engine: "warp" (compiled CPU kernels for the Morton layout, ``fast_morton``; the numpy path
+        engine: "warp" (compiled CPU kernels for the Morton layout, ``engine_warp``; the numpy path
             where they do not apply), "torch" (the Morton layout as tensor ops on the grid's device,
-            ``torch_morton``: the GPU path), "numpy" (the reference implementation; all write the same
-            bytes) or "auto" (torch for a CUDA grid, else warp where its CPU backend is installed,
-            else numpy).
+            ``engine_torch``: the GPU path), "numpy" (the reference implementation, ``engine_numpy``;
+            all write the same bytes) or "auto" (torch for a CUDA grid, else warp where its CPU
+            backend is installed, else numpy). The packed layout is always written by the reference.
     """
     engine = _check_engine(engine, _grid_device(grid))
     if offset_levels is None:
@@ -123,11 +129,9 @@ def encode(grid: DMCGrid, offset_bits: int = 10, lossless_stage: bool | str = Tr
     origin, voxel_size = check_normalisation(grid.origin, grid.voxel_size)
     fast = None
     if layout == C.LAYOUT_MORTON and engine == "warp":
-        fast = fast_morton.write(grid, levels)
+        fast = warp_morton.write(grid, levels)
     elif layout == C.LAYOUT_MORTON and engine == "torch":
-        from topomesh.codec import torch_morton_write
-
-        fast = torch_morton_write.write(grid, levels)
+        fast = torch_write.write(grid, levels)
     if fast is not None:
         streams, flags, n, rows, exc = fast
     else:
@@ -189,12 +193,10 @@ def decode(data: bytes, device: torch.device | str = "cpu", *, max_voxels: int =
     if h.layout == C.LAYOUT_PACKED:
         rec = layout_packed.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions)
     elif engine == "torch" and h.num_voxels > 0:
-        from topomesh.codec import torch_morton_read
-
-        return torch_morton_read.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags,
-                                      h.origin, h.voxel_size, device)
-    elif engine == "warp" and 0 < h.num_voxels <= fast_morton.MAX_VOXELS:
-        return fast_morton.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags, h.origin,
+        return torch_read.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags, h.origin,
+                               h.voxel_size, device)
+    elif engine == "warp" and 0 < h.num_voxels <= warp_morton.MAX_VOXELS:
+        return warp_morton.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags, h.origin,
                                 h.voxel_size, device)
     else:
         rec = layout_morton.read(raw, h.res, h.levels, h.num_voxels, h.num_rows, h.num_exceptions, h.flags)

@@ -1,21 +1,22 @@
 """Dual-vertex rows of a DMC record and their quantisation inside the voxel.
 
-Rows. Voxel n stores ``ROWS_PER_CASE[case_n]`` vertex rows, the most dual vertices its corner case
-can have under any face rule (1 for unambiguous cases). This count is a function of the corner
+Rows. Voxel n stores ``tables.ROWS_PER_CASE[case_n]`` vertex rows, the most dual vertices its corner
+case can have under any face rule (1 for unambiguous cases). This count is a function of the corner
 occupancy alone, so it costs nothing in the file and needs no ``dmc_topology`` (whose face-rule
 resolution is global and slow); rows beyond a voxel's true group count are stored like the others
 and come back as stored (conventionally 0).
 
 Quantisation. With ``L`` levels (``2**b`` for ``b`` offset bits; any L in [2, 65536] may be asked
 for, so that the step can match another codec's) a row's offset ``o = vertex - voxel_coords`` in
-[0, 1]^3 becomes ``q = min(floor(o * L), L - 1)`` and decodes to ``(q + 0.5) / L``: every coordinate
-comes back within half a step, ``1 / (2 L)`` voxel. A row with a coordinate outside [0, 1] (FlexiCubes with
-corner deformation can leave the cell; unused rows are 0) is an *exception* and is kept exactly as a
-float32 offset instead.
+[0, 1]^3 becomes ``q = min(floor(o * L), L - 1)`` and decodes to ``(q + 0.5) / L``
+(``tables.dequantise``): every coordinate comes back within half a step, ``1 / (2 L)`` voxel. A row
+with a coordinate outside [0, 1] (FlexiCubes with corner deformation can leave the cell; unused rows
+are 0) is an *exception* and is kept exactly as a float32 offset instead.
 
 Prediction (lossless stage). The decoder knows each voxel's case before its vertices, so ``q`` is
 stored as the wrapped difference to the quantised centroid of the midpoints of the crossing edges of
-the row's group (``PREDICTED_OFFSET``), zig-zag folded so that small residuals are small numbers.
+the row's group (``tables.PREDICTED_OFFSET``), zig-zag folded so that small residuals are small
+numbers.
 """
 
 from __future__ import annotations
@@ -25,28 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from topomesh.geometry import dmc_tables as T
-
-MAX_OFFSET_BITS = 16
-MAX_LEVELS = 1 << MAX_OFFSET_BITS
-
-
-def _tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    rows = T.NUM_GROUPS.max(axis=1).astype(np.int64)  # (256,)
-    mid = T.CUBE_CORNERS[T.EDGE_CORNERS].mean(axis=1)  # (12, 3) edge midpoints
-    pred = np.full((256, T.MAX_GROUPS, 3), 0.5)
-    for case in range(256):
-        crossing = T.EDGE_GROUP[case, 0] >= 0
-        if crossing.any():
-            pred[case, :] = mid[crossing].mean(axis=0)
-        for g in range(T.NUM_GROUPS[case, 0]):
-            pred[case, g] = mid[T.EDGE_GROUP[case, 0] == g].mean(axis=0)
-    occ = (np.arange(256)[:, None] >> np.arange(8)) & 1
-    corner0_edges = occ[:, [1, 2, 4]] != occ[:, [0]]  # (256, 3) edges 0, 4, 8: along x, y, z from corner 0
-    return rows, pred, corner0_edges
-
-
-ROWS_PER_CASE, PREDICTED_OFFSET, CORNER0_CROSSING = _tables()
+from topomesh.codec.tables import ROWS_PER_CASE, predicted_table
 
 
 @dataclass(frozen=True)
@@ -93,26 +73,16 @@ def quantise(offsets: np.ndarray, levels: int) -> tuple[np.ndarray, np.ndarray]:
     return q.astype(np.int32), exception  # truncation is floor for q >= 0
 
 
-def dequantise(q: np.ndarray, levels: int) -> np.ndarray:
-    """Cell-centred float32 value (q + 0.5) / levels of quantised offsets q (R, 3)."""
-    return ((q.astype(np.float64) + 0.5) * (1.0 / levels)).astype(np.float32)
-
-
-@functools.cache
-def _predicted_table(levels: int) -> np.ndarray:
-    return np.minimum(np.floor(PREDICTED_OFFSET * levels), levels - 1).astype(np.int32)  # (256, 4, 3)
-
-
 @functools.cache
 def _predicted_table_group0(levels: int) -> np.ndarray:
-    return np.ascontiguousarray(_predicted_table(levels)[:, 0])  # (256, 3)
+    return np.ascontiguousarray(predicted_table(levels)[:, 0])  # (256, 3)
 
 
 def predicted_q(case: np.ndarray, group: np.ndarray | None, levels: int) -> np.ndarray:
     """(R, 3) int32 quantised prediction of each row from its voxel's case (R,) and group (R,) (None: 0)."""
     if group is None:
         return _predicted_table_group0(levels)[case]
-    return _predicted_table(levels)[case, group]
+    return predicted_table(levels)[case, group]
 
 
 def fold_residual(q: np.ndarray, pred: np.ndarray, levels: int) -> np.ndarray:

@@ -1,6 +1,6 @@
-"""The Morton layout (``layout_morton``) written with tensor ops on the grid's device: the GPU path
-of ``encode`` (``engine="torch"``; ``"auto"`` for a CUDA grid), byte for byte the streams of the
-numpy reference.
+"""The Morton layout (``engine_numpy.layout_morton``) written with tensor ops on the grid's device: the
+GPU path of ``encode`` (``engine="torch"``; ``"auto"`` for a CUDA grid), byte for byte the streams of
+the numpy reference.
 
 Every pass is a whole-tensor op: Morton codes by table lookup, one sort, segment sums for the
 octree and block masks (the child slots of a node are distinct powers of two, so their sum is their
@@ -16,31 +16,27 @@ import functools
 import numpy as np
 import torch
 
-from topomesh.codec import bitpack as P
-from topomesh.codec import quantize as Q
+from topomesh.codec import tables
 from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_NIBBLE_RESIDUALS, FLAG_RAW_OCCUPANCY
+from topomesh.codec.engine_numpy.layout_packed import exception_streams
 from topomesh.codec.errors import CodecError
-from topomesh.codec.layout_packed import exception_streams
-from topomesh.codec.morton import _spread
-from topomesh.codec.occupancy import _tables as occupancy_tables
-from topomesh.codec.octree import octree_levels
-from topomesh.codec.records import grid_tensors
+from topomesh.codec.grid_fields import grid_tensors
 from topomesh.geometry.dmc_grid import DMCGrid
 
 
 @functools.cache
 def _tables(device: torch.device) -> dict[str, torch.Tensor]:
     """The lookup tables of the layout, once per device."""
-    owned, rank, transfer = occupancy_tables()
-    host = {"spread": _spread(np.arange(1024, dtype=np.uint64)).astype(np.int64),  # 10 bits -> every third of 30
-            "rows_per_case": Q.ROWS_PER_CASE, "crossing": Q.CORNER0_CROSSING, "owned": owned, "rank": rank,
+    owned, rank, transfer = tables.occupancy_tables()
+    host = {"spread": tables.spread_table(10).astype(np.int64),  # 10 bits -> every third of 30
+            "rows_per_case": tables.ROWS_PER_CASE, "crossing": tables.CORNER0_CROSSING, "owned": owned, "rank": rank,
             "transfer": transfer}
     return {k: torch.from_numpy(np.ascontiguousarray(v)).to(device) for k, v in host.items()}
 
 
 @functools.cache
 def _predicted(levels: int, device: torch.device) -> torch.Tensor:
-    return torch.from_numpy(Q._predicted_table(levels)).to(device)  # (256, 4, 3) int32
+    return torch.from_numpy(tables.predicted_table(levels)).to(device)  # (256, 4, 3) int32
 
 
 def _bits_to_bytes(bits: torch.Tensor) -> torch.Tensor:
@@ -50,7 +46,7 @@ def _bits_to_bytes(bits: torch.Tensor) -> torch.Tensor:
 
 
 def morton_codes(coords: torch.Tensor, spread: torch.Tensor) -> torch.Tensor:
-    """coords (N, 3) int64 in [0, 2**20) -> (N,) int64 Morton codes (``morton.morton_encode``)."""
+    """coords (N, 3) int64 in [0, 2**20) -> (N,) int64 Morton codes (``engine_numpy.morton.morton_encode``)."""
     lo = spread[coords & 1023] | (spread[coords >> 10] << 30)  # (N, 3), coords < 2**20
     return (lo[:, 0] << 2) | (lo[:, 1] << 1) | lo[:, 2]
 
@@ -73,8 +69,8 @@ def _child_masks(codes: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch
 
 
 def _octree(codes: torch.Tensor, depth: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """The octree stream (M,) uint8 of sorted unique codes, root first (``octree.encode_octree``), and
-    each leaf's block context ``8 mask + slot`` (N,) (``occupancy.block_context``)."""
+    """The octree stream (M,) uint8 of sorted unique codes, root first (``engine_numpy.octree.encode_octree``), and
+    each leaf's block context ``8 mask + slot`` (N,) (``engine_numpy.occupancy.block_context``)."""
     run, masks, cur = _child_masks(codes)
     context = (masks[run] << 3) | (codes & 7)
     per_level = [masks]
@@ -85,7 +81,7 @@ def _octree(codes: torch.Tensor, depth: int) -> tuple[torch.Tensor, torch.Tensor
 
 
 def _rebuilt_cases(stored: torch.Tensor, context: torch.Tensor, tab: dict[str, torch.Tensor]) -> torch.Tensor:
-    """The cases (N,) uint8 that ``occupancy.decode_occupancy`` rebuilds from the owned bits ``stored``:
+    """The cases (N,) uint8 that ``engine_numpy.occupancy.decode_occupancy`` rebuilds from the owned bits ``stored``:
     the corners of a voxel's earlier block mates (at most 7 places back in Morton order) copied in."""
     slot, rank = context & 7, tab["rank"][context]
     case = stored.clone()
@@ -98,18 +94,18 @@ def _rebuilt_cases(stored: torch.Tensor, context: torch.Tensor, tab: dict[str, t
 
 
 def _residual_bytes(values: torch.Tensor, levels: int) -> torch.Tensor:
-    """Folded residuals (M,) int32 in [0, levels) as the offsets stream (``layout_morton._write_residuals``:
-    digits, nibbles or byte planes)."""
-    k = P.digits_per_byte(levels)
+    """Folded residuals (M,) int32 in [0, levels) as the offsets stream
+    (``engine_numpy.layout_morton._write_residuals``: digits, nibbles or byte planes)."""
+    k = tables.digits_per_byte(levels)
     if k > 1:
         pad = (-values.shape[0]) % k
         v = torch.cat((values, values.new_zeros(pad))).reshape(-1, k)
         weights = levels ** torch.arange(k - 1, -1, -1, device=values.device, dtype=torch.int32)
         return (v * weights).sum(dim=1).to(torch.uint8)  # < 256 by the choice of k
-    if P.nibble_coded(levels):
-        nib = torch.clamp(values, max=P.NIBBLE_ESCAPE)
+    if tables.nibble_coded(levels):
+        nib = torch.clamp(values, max=tables.NIBBLE_ESCAPE)
         nib = torch.cat((nib, nib.new_zeros(nib.shape[0] % 2))).reshape(-1, 2)
-        escapes = values[values >= P.NIBBLE_ESCAPE] - P.NIBBLE_ESCAPE
+        escapes = values[values >= tables.NIBBLE_ESCAPE] - tables.NIBBLE_ESCAPE
         return torch.cat(((nib[:, 0] << 4) | nib[:, 1], escapes)).to(torch.uint8)
     if levels <= 256:
         return values.to(torch.uint8)
@@ -117,7 +113,7 @@ def _residual_bytes(values: torch.Tensor, levels: int) -> torch.Tensor:
 
 
 def _quantise(offsets: torch.Tensor, levels: int) -> tuple[torch.Tensor, torch.Tensor]:
-    """``quantize.quantise`` on a tensor: q (R, 3) int32 (0 on exception rows) and exception (R,) bool."""
+    """``engine_numpy.quantize.quantise`` on a tensor: q (R, 3) int32 (0 on exception rows) and exception (R,) bool."""
     scale = float(levels)
     scaled = offsets * scale  # exact product of two floats of the offsets' precision, rounded once
     bad = ~((scaled >= 0.0) & (scaled <= scale))  # NaN fails both comparisons
@@ -127,15 +123,15 @@ def _quantise(offsets: torch.Tensor, levels: int) -> tuple[torch.Tensor, torch.T
 
 
 def _fold(q: torch.Tensor, pred: torch.Tensor, levels: int) -> torch.Tensor:
-    """``quantize.fold_residual`` as int32."""
+    """``engine_numpy.quantize.fold_residual`` as int32."""
     r = torch.remainder(q - pred, levels)
     r = torch.where(r >= (levels + 1) // 2, r - levels, r)
     return (r << 1) ^ (r >> 31)
 
 
 def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] | None:
-    """The Morton layout's streams of ``grid``, flags, N, R and E (as ``fast_morton.write``); None for
-    an empty grid (the numpy path writes it)."""
+    """The Morton layout's streams of ``grid``, flags, N, R and E (as
+    ``engine_warp.layout_morton.write``); None for an empty grid (the numpy path writes it)."""
     coords, occ, verts, split = grid_tensors(grid)
     n, res, dev = coords.shape[0], int(grid.res), coords.device
     if n == 0:
@@ -172,7 +168,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     split_bits = torch.cat((split_bits, split_bits.new_zeros((-split_bits.shape[0]) % 8)))
     packed_split = _bits_to_bytes(split_bits.reshape(-1, 8))
 
-    octree, block = _octree(codes, octree_levels(res))
+    octree, block = _octree(codes, tables.octree_levels(res))
     owned = case & tab["owned"][block]
     occupancy = owned[torch.sort(block, stable=True).indices]
     disagree = (_rebuilt_cases(owned, block, tab) != case).any()
@@ -180,7 +176,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     stray, disagree = torch.stack((stray, disagree)).tolist()
 
     flags = (FLAG_ALL_SPLIT_BITS if stray else 0) | (FLAG_RAW_OCCUPANCY if disagree else 0) \
-        | (FLAG_NIBBLE_RESIDUALS if P.nibble_coded(levels) else 0)
+        | (FLAG_NIBBLE_RESIDUALS if tables.nibble_coded(levels) else 0)
     parts = [octree, case if disagree else occupancy, _bits_to_bytes(split3) if stray else packed_split, residuals]
     host = torch.cat(parts).cpu().numpy()
     streams, pos = [], 0

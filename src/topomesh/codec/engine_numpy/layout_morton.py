@@ -26,18 +26,19 @@ from __future__ import annotations
 
 import numpy as np
 
-from topomesh.codec import bitpack as P
-from topomesh.codec import quantize as Q
 from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_NIBBLE_RESIDUALS, FLAG_RAW_OCCUPANCY
+from topomesh.codec.engine_numpy import bitpack as P
+from topomesh.codec.engine_numpy import quantize as Q
+from topomesh.codec.engine_numpy.layout_packed import read_exceptions, write_exceptions
+from topomesh.codec.engine_numpy.occupancy import block_context, decode_occupancy, encode_occupancy
+from topomesh.codec.engine_numpy.octree import decode_octree, encode_octree
+from topomesh.codec.engine_numpy.records import VoxelRecords, pack_split_bits
 from topomesh.codec.errors import CodecError
-from topomesh.codec.layout_packed import read_exceptions, write_exceptions
-from topomesh.codec.occupancy import block_context, decode_occupancy, encode_occupancy
-from topomesh.codec.octree import decode_octree, encode_octree, octree_levels
-from topomesh.codec.records import VoxelRecords, pack_split_bits
+from topomesh.codec.tables import CORNER0_CROSSING, digits_per_byte, nibble_coded, octree_levels
 
 
 def _split_mask(case: np.ndarray) -> np.ndarray:
-    return Q.CORNER0_CROSSING[case]  # (N, 3) bool
+    return CORNER0_CROSSING[case]  # (N, 3) bool
 
 
 def _context_order(case: np.ndarray, rows: Q.Rows, keep: np.ndarray | None) -> np.ndarray:
@@ -75,7 +76,7 @@ def write(rec: VoxelRecords, codes: np.ndarray, res: int, levels: int) -> tuple[
         folded = folded[keep]
     folded = folded[_context_order(rec.case, rec.rows, keep)]
     offsets = _write_residuals(np.ascontiguousarray(folded.T).reshape(-1), levels)
-    if P.nibble_coded(levels):
+    if nibble_coded(levels):
         flags |= FLAG_NIBBLE_RESIDUALS
     context = block_context(codes)
     occupancy = encode_occupancy(rec.case, context)
@@ -91,22 +92,22 @@ def _residual_bytes(levels: int) -> int:
 
 
 def _residual_stream_size(count: int, levels: int, flags: int) -> int | None:
-    k = P.digits_per_byte(levels)
+    k = digits_per_byte(levels)
     if flags & FLAG_NIBBLE_RESIDUALS:
         return None  # ceil(count / 2) plus one byte per escape: checked while decoding
     return -(-count // k) if k > 1 else count * _residual_bytes(levels)
 
 
 def _write_residuals(values: np.ndarray, levels: int) -> bytes:
-    if P.digits_per_byte(levels) > 1:
+    if digits_per_byte(levels) > 1:
         return P.pack_digits(values, levels)
-    if P.nibble_coded(levels):
+    if nibble_coded(levels):
         return P.pack_nibbles(values)
     return P.byte_planes(values, _residual_bytes(levels))
 
 
 def _read_residuals(data: bytes, count: int, levels: int, flags: int) -> np.ndarray:
-    if P.digits_per_byte(levels) > 1:
+    if digits_per_byte(levels) > 1:
         return P.unpack_digits(data, count, levels)
     if flags & FLAG_NIBBLE_RESIDUALS:
         values = P.unpack_nibbles(data, count)

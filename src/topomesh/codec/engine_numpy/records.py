@@ -11,13 +11,14 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from topomesh.codec import quantize as Q
+from topomesh.codec.engine_numpy import quantize as Q
+from topomesh.codec.engine_numpy.morton import morton_encode
+from topomesh.codec.engine_numpy.occupancy import pack_bytes_as_bits
 from topomesh.codec.errors import CodecError
-from topomesh.codec.morton import morton_encode
-from topomesh.codec.occupancy import pack_bytes_as_bits
+from topomesh.codec.grid_fields import grid_arrays
+from topomesh.codec.tables import dequantise
 from topomesh.geometry import dmc_tables as T
 from topomesh.geometry.dmc_grid import DMCGrid
-from topomesh.geometry.grid import MAX_RES
 
 
 @dataclass
@@ -41,59 +42,10 @@ class VoxelRecords:
         return self.case.shape[0]
 
 
-def _checked(t: torch.Tensor, name: str, shape: tuple[int, ...], kind: str) -> torch.Tensor:
-    """``t`` (half precision widened to float32) once its type, shape and dtype kind are right; CodecError otherwise."""
-    if not isinstance(t, torch.Tensor):
-        raise CodecError(f"grid.{name} must be a torch.Tensor, got {type(t).__name__}")
-    if tuple(t.shape) != shape:
-        raise CodecError(f"grid.{name} must have shape {shape}, got {tuple(t.shape)}")
-    ok = {"bool": t.dtype == torch.bool, "float": t.dtype.is_floating_point,
-          "int": not t.dtype.is_floating_point and not t.is_complex() and t.dtype != torch.bool}[kind]
-    if not ok:
-        raise CodecError(f"grid.{name} must be a {kind} tensor, got dtype {t.dtype}")
-    if kind == "float" and t.dtype not in (torch.float32, torch.float64):
-        t = t.float()  # half precision has no numpy twin for bfloat16
-    return t.detach()
-
-
-def check_normalisation(origin, voxel_size) -> tuple[tuple[float, float, float], float]:
-    try:
-        o = tuple(float(x) for x in origin)
-        vs = float(voxel_size)
-    except (TypeError, ValueError) as e:
-        raise CodecError(f"origin must be 3 numbers and voxel_size a number: {e}") from e
-    if len(o) != 3 or not np.isfinite((*o, vs)).all() or not vs > 0:
-        raise CodecError(f"origin must be 3 finite numbers and voxel_size finite > 0, got {o}, {vs}")
-    return o, vs
-
-
 def pack_split_bits(split: np.ndarray) -> np.ndarray:
     """(N, 3) bool -> (N,) uint8 with axis a at bit a."""
     b = split.view(np.uint8)
     return b[:, 0] | (b[:, 1] << 1) | (b[:, 2] << 2)
-
-
-def grid_tensors(grid: DMCGrid) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Check a grid's fields and return them on the grid's device: coords (N, 3) int64, corner_occ
-    (N, 8) bool, verts (N, 4, 3) float32 or float64, split_bits (N, 3) bool (coordinates not yet
-    checked against ``res``)."""
-    res = grid.res
-    if not isinstance(res, int | np.integer) or not 1 <= res <= MAX_RES:
-        raise CodecError(f"grid.res must be an integer in [1, {MAX_RES}], got {res!r}")
-    coords = grid.coords
-    if not isinstance(coords, torch.Tensor) or coords.dim() != 2:
-        raise CodecError(f"grid.coords must be an (N, 3) tensor, got {getattr(coords, 'shape', type(coords))}")
-    n = coords.shape[0]
-    coords = _checked(coords, "coords", (n, 3), "int").long()
-    occ = _checked(grid.corner_occ, "corner_occ", (n, 8), "bool")
-    verts = _checked(grid.verts, "verts", (n, T.MAX_GROUPS, 3), "float")
-    split = _checked(grid.split_bits, "split_bits", (n, 3), "bool")
-    return coords, occ, verts, split
-
-
-def grid_arrays(grid: DMCGrid) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``grid_tensors`` as CPU numpy arrays."""
-    return tuple(t.cpu().numpy() for t in grid_tensors(grid))
 
 
 def records_from_grid(grid: DMCGrid, levels: int, morton: bool) -> tuple[VoxelRecords, np.ndarray | None]:
@@ -150,7 +102,7 @@ def _quantise_rows(vrows: np.ndarray, corner: np.ndarray, levels: int):
 def grid_from_records(rec: VoxelRecords, res: int, levels: int, origin, voxel_size: float, device) -> DMCGrid:
     """Dequantise into a DMCGrid on ``device`` (verts float32; rows that were not stored are 0)."""
     n = rec.num_voxels
-    offsets = Q.dequantise(rec.q, levels)
+    offsets = dequantise(rec.q, levels)
     offsets[rec.exception_rows] = rec.exception_offsets
     rows = rec.rows
     verts = np.zeros((n, T.MAX_GROUPS, 3), dtype=np.float32)

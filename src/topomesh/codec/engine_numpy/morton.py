@@ -8,57 +8,40 @@ from __future__ import annotations
 
 import numpy as np
 
+from topomesh.codec.tables import spread_table
+
 MAX_AXIS_BITS = 21
-_SPREAD = (  # (shift, mask) steps that move bit i of a 21-bit integer to bit 3*i
-    (32, 0x001F00000000FFFF),
-    (16, 0x001F0000FF0000FF),
-    (8, 0x100F00F00F00F00F),
-    (4, 0x10C30C30C30C30C3),
-    (2, 0x1249249249249249),
-)
-_COMPACT = (  # the inverse steps
+_EVERY_THIRD_BIT = 0x1249249249249249
+_COMPACT = (  # (shift, mask) steps that move bit 3*i of a code back to bit i
     (2, 0x10C30C30C30C30C3),
     (4, 0x100F00F00F00F00F),
     (8, 0x001F0000FF0000FF),
     (16, 0x001F00000000FFFF),
     (32, (1 << MAX_AXIS_BITS) - 1),
 )
-
-
-def _spread(v: np.ndarray) -> np.ndarray:
-    v = v.astype(np.uint64) & np.uint64((1 << MAX_AXIS_BITS) - 1)
-    for shift, mask in _SPREAD:
-        v = (v | (v << np.uint64(shift))) & np.uint64(mask)
-    return v
+_LUT_BITS = 11
 
 
 def _compact(v: np.ndarray) -> np.ndarray:
-    v = v & np.uint64(_SPREAD[-1][1])
+    v = v & np.uint64(_EVERY_THIRD_BIT)
     for shift, mask in _COMPACT:
         v = (v ^ (v >> np.uint64(shift))) & np.uint64(mask)
     return v
 
 
-_LUT_BITS = 11
-_SPREAD_LUT = None  # spread of every 11-bit integer, built on first use
-
-
-def _spread_lut(v: np.ndarray) -> np.ndarray:
-    """``_spread`` by table lookup: two gathers instead of five shift-and-mask passes."""
-    global _SPREAD_LUT
-    if _SPREAD_LUT is None:
-        _SPREAD_LUT = _spread(np.arange(1 << _LUT_BITS, dtype=np.uint64))
+def _spread(v: np.ndarray) -> np.ndarray:
+    """Bit i of each integer (< 2**21) moved to bit 3*i, by two lookups in ``tables.spread_table``."""
+    lut = spread_table(_LUT_BITS)
     v = v.astype(np.int64, copy=False)
-    low = _SPREAD_LUT[v & ((1 << _LUT_BITS) - 1)]
+    low = lut[v & ((1 << _LUT_BITS) - 1)]
     if int(v.max(initial=0)) < 1 << _LUT_BITS:
         return low
-    return low | (_SPREAD_LUT[(v >> _LUT_BITS) & ((1 << (MAX_AXIS_BITS - _LUT_BITS)) - 1)] << np.uint64(3 * _LUT_BITS))
+    return low | (lut[(v >> _LUT_BITS) & ((1 << (MAX_AXIS_BITS - _LUT_BITS)) - 1)] << np.uint64(3 * _LUT_BITS))
 
 
 def morton_encode(coords: np.ndarray) -> np.ndarray:
     """coords: (N, 3) non-negative integers < 2**21. Returns (N,) uint64 codes."""
-    return (_spread_lut(coords[:, 0]) << np.uint64(2)) | (_spread_lut(coords[:, 1]) << np.uint64(1)) \
-        | _spread_lut(coords[:, 2])
+    return (_spread(coords[:, 0]) << np.uint64(2)) | (_spread(coords[:, 1]) << np.uint64(1)) | _spread(coords[:, 2])
 
 
 def morton_decode(codes: np.ndarray) -> np.ndarray:

@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from topomesh.codec.errors import CodecError
+from topomesh.codec.tables import NIBBLE_ESCAPE, digit_table, digits_per_byte
 
 
 def pack_words(words: np.ndarray, nbytes: int) -> bytes:
@@ -70,14 +69,6 @@ def unpack_bits(data: bytes, count: int) -> np.ndarray:
     return np.unpackbits(np.frombuffer(data, dtype=np.uint8), count=count, bitorder="little").astype(bool)
 
 
-def digits_per_byte(levels: int) -> int:
-    """How many base-``levels`` digits fit in one byte (1 when levels > 16 cannot pair)."""
-    k = 1
-    while levels ** (k + 1) <= 256:
-        k += 1
-    return k
-
-
 def pack_digits(values: np.ndarray, levels: int) -> bytes:
     """(M,) integers in [0, levels) -> ceil(M / k) bytes, k = ``digits_per_byte``: k consecutive values
     as one base-``levels`` number (the first most significant), zero padded. Joint symbols let a
@@ -91,20 +82,12 @@ def pack_digits(values: np.ndarray, levels: int) -> bytes:
     return sym.tobytes()
 
 
-@functools.cache
-def _digit_table(levels: int) -> tuple[np.ndarray, int]:
-    """(256, k) uint8 digits of every byte value, and the number of valid symbols levels**k."""
-    k = digits_per_byte(levels)
-    sym = np.arange(256)
-    return ((sym[:, None] // levels ** np.arange(k - 1, -1, -1)) % levels).astype(np.uint8), levels**k
-
-
 def unpack_digits(data: bytes, count: int, levels: int) -> np.ndarray:
     """Inverse of ``pack_digits``: (count,) uint8; CodecError on a symbol >= levels**k or nonzero padding."""
     k = digits_per_byte(levels)
     if len(data) != -(-count // k):
         raise CodecError(f"digit stream has {len(data)} bytes, expected {-(-count // k)} for {count} values")
-    table, valid = _digit_table(levels)
+    table, valid = digit_table(levels)
     sym = np.frombuffer(data, dtype=np.uint8)
     if valid < 256 and sym.size and int(sym.max()) >= valid:
         raise CodecError(f"digit symbol {sym.max()} beyond {levels}**{k}")
@@ -112,18 +95,6 @@ def unpack_digits(data: bytes, count: int, levels: int) -> np.ndarray:
     if flat[count:].any():
         raise CodecError("nonzero padding in the digit stream")
     return flat[:count]
-
-
-NIBBLE_ESCAPE = 15
-NIBBLE_LEVELS = (17, 48)  # the levels the writers nibble-code (``FLAG_NIBBLE_RESIDUALS``)
-MAX_NIBBLE_LEVELS = 256  # the reader accepts the coding for any one-byte level above 16
-
-
-def nibble_coded(levels: int) -> bool:
-    """Whether writers nibble-code residuals of ``levels`` levels: too many for two digits a byte, few
-    enough that most folded residuals are below 15 (at 17-48 levels, 95-99.9% of them on a remeshed
-    surface: half the bytes for zstd to read, and 10-15% smaller after it)."""
-    return NIBBLE_LEVELS[0] <= levels <= NIBBLE_LEVELS[1]
 
 
 def pack_nibbles(values: np.ndarray) -> bytes:

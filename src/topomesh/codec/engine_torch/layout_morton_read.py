@@ -1,12 +1,13 @@
-"""The Morton layout (``layout_morton``) read with tensor ops on the target device: the GPU path of
-``decode`` (``engine="torch"``; ``"auto"`` for a CUDA device), the same grid as the numpy reference
-(``layout_morton.read`` + ``records.grid_from_records``), bit for bit.
+"""The Morton layout (``engine_numpy.layout_morton``) read with tensor ops on the target device: the GPU
+path of ``decode`` (``engine="torch"``; ``"auto"`` for a CUDA device), the same grid as the numpy
+reference (``engine_numpy.layout_morton.read`` + ``engine_numpy.records.grid_from_records``), bit for
+bit.
 
 The six raw streams are copied to the device once, in one buffer. Then every pass is a whole-tensor
 op (int64 and smaller: no uint64, which CUDA tensors lack): the octree's level starts as iterates of
 a prefix sum of child counts, each level expanded by repeating every node its popcount times, the
 corner cases by one gather over the 7 lags, the context grouping of occupancy and residuals by
-stable sorts, the vertices dequantised in float64 and rounded to float32 as ``quantize.dequantise``
+stable sorts, the vertices dequantised in float64 and rounded to float32 as ``tables.dequantise``
 does. The host waits twice: once for the octree's level sizes (needed to allocate the levels; each
 checked against N before its level is expanded), once for every other check of the streams
 (coordinates, owned corners, row count, split bits, exceptions, residual range), fetched together
@@ -20,22 +21,19 @@ import functools
 import numpy as np
 import torch
 
-from topomesh.codec import bitpack as P
-from topomesh.codec import quantize as Q
+from topomesh.codec import tables
 from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_NIBBLE_RESIDUALS, FLAG_RAW_OCCUPANCY
 from topomesh.codec.errors import CodecError
-from topomesh.codec.occupancy import _tables as occupancy_tables
-from topomesh.codec.octree import octree_levels
 from topomesh.geometry import dmc_tables as T
 from topomesh.geometry.dmc_grid import DMCGrid
 
-_EXCEPTION_KEY = 4 * 256  # sorts after every row context 4 case + group
+_EXCEPTION_KEY = tables.NUM_ROW_CONTEXTS  # sorts after every row context 4 case + group
 
 
 @functools.cache
 def _tables(device: torch.device) -> dict[str, torch.Tensor]:
     """The lookup tables of the layout, once per device."""
-    owned, rank, transfer = occupancy_tables()
+    owned, rank, transfer = tables.occupancy_tables()
     byte = np.arange(256)
     bits = ((byte[:, None] >> np.arange(8)) & 1).astype(bool)  # (256, 8): bit j of each byte
     # transfer[t, s, stored_t] flattened, plus one 0 entry that voxels without a voxel `lag` back in their block read
@@ -46,24 +44,24 @@ def _tables(device: torch.device) -> dict[str, torch.Tensor]:
         present = np.flatnonzero(bits[m])
         nth_slot[m, :present.size] = present
     slot_code = ((slot >> 2) & 1) << 42 | ((slot >> 1) & 1) << 21 | (slot & 1)  # x most significant, packed
-    host = {"popcount": bits.sum(axis=1).astype(np.int64), "bits": bits, "bits3": bits[:, :3],
+    host = {"popcount": tables.POPCOUNT, "bits": bits, "bits3": bits[:, :3],
             "nth_slot": nth_slot.reshape(-1), "slot_code": slot_code[nth_slot].reshape(-1),
             "lags": np.arange(1, 8)[:, None],
             "owned": owned, "rank": rank.astype(np.int64), "transfer": transfer_flat,
-            "rows_per_case": Q.ROWS_PER_CASE.astype(np.int64), "crossing": Q.CORNER0_CROSSING}
+            "rows_per_case": tables.ROWS_PER_CASE.astype(np.int64), "crossing": tables.CORNER0_CROSSING}
     return {k: torch.from_numpy(np.ascontiguousarray(v)).to(device) for k, v in host.items()}
 
 
 @functools.lru_cache(maxsize=64)
 def _predicted(levels: int, device: torch.device) -> torch.Tensor:
     """(1024, 3) int32 quantised prediction by row context ``4 case + group``."""
-    return torch.from_numpy(np.ascontiguousarray(Q._predicted_table(levels).reshape(-1, 3))).to(device)
+    return torch.from_numpy(np.ascontiguousarray(tables.predicted_table(levels).reshape(-1, 3))).to(device)
 
 
 @functools.lru_cache(maxsize=64)
 def _digits(levels: int, device: torch.device) -> torch.Tensor:
-    """(256, k) uint8 base-``levels`` digits of every byte (``bitpack._digit_table``)."""
-    return torch.from_numpy(np.ascontiguousarray(P._digit_table(levels)[0])).to(device)
+    """(256, k) uint8 base-``levels`` digits of every byte (``tables.digit_table``)."""
+    return torch.from_numpy(np.ascontiguousarray(tables.digit_table(levels)[0])).to(device)
 
 
 def _gather(table: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
@@ -97,7 +95,7 @@ def _upload(streams: list[bytes], device: torch.device) -> list[torch.Tensor]:
 def _level_sizes(masks: torch.Tensor, depth: int, n: int, tab: dict) -> tuple[list[int], torch.Tensor]:
     """Nodes per octree level (depth + 1,), root first, leaves last, from the masks stream (M,) uint8,
     and the masks' child counts and their exclusive prefix sums P (2, M); CodecError as
-    ``octree.decode_octree``, with its messages.
+    ``engine_numpy.octree.decode_octree``, with its messages.
 
     Every node but the root is a child, so the levels before l + 1 hold 1 + P[pos_l] nodes: the
     level starts are the iterates pos_{l+1} = 1 + P[pos_l] from pos_0 = 0, one gather each on the
@@ -159,8 +157,9 @@ def _decode_octree(masks: torch.Tensor, depth: int, n: int, tab: dict) -> tuple[
 
 
 def _cases(data: torch.Tensor, context: torch.Tensor, tab: dict) -> tuple[torch.Tensor, torch.Tensor]:
-    """Corner cases (N,) uint8 from the context-grouped occupancy stream (N,) (``occupancy.decode_occupancy``),
-    and whether a voxel stores bits of corners it does not own (0-d bool).
+    """Corner cases (N,) uint8 from the context-grouped occupancy stream (N,)
+    (``engine_numpy.occupancy.decode_occupancy``), and whether a voxel stores bits of corners it does
+    not own (0-d bool).
 
     A voxel's other corners are copied from the voxels up to 7 places back in its block (blocks are
     contiguous in Morton order; a voxel of rank r in its block has r of them), all 7 lags in one
@@ -182,21 +181,21 @@ def _cases(data: torch.Tensor, context: torch.Tensor, tab: dict) -> tuple[torch.
 
 
 def _residuals(data: torch.Tensor, count: int, levels: int, nibbles: bool, stats: list) -> torch.Tensor:
-    """The offsets stream's ``count`` folded residuals (count,) (``layout_morton._read_residuals``);
+    """The offsets stream's ``count`` folded residuals (count,) (``engine_numpy.layout_morton._read_residuals``);
     appends the range checks (digit symbol max or, nibble-coded, the number of escapes; nonzero
     padding; value max) to ``stats``."""
-    k = P.digits_per_byte(levels)
+    k = tables.digits_per_byte(levels)
     zero = torch.zeros((), dtype=torch.int64, device=data.device)
     if nibbles:
         half = (count + 1) // 2
         if data.shape[0] < half:
             raise CodecError(f"nibble stream has {data.shape[0]} bytes, needs {half} for {count} values")
         nib = torch.stack((data[:half] >> 4, data[:half] & 15), dim=1).reshape(-1)
-        escaped = nib[:count] == P.NIBBLE_ESCAPE
+        escaped = nib[:count] == tables.NIBBLE_ESCAPE
         # the escape bytes in order, read safely whatever their number (it is checked after the wait)
         extra = torch.cat((data[half:], data.new_zeros(1))).int()
         idx = (torch.cumsum(escaped, dim=0) - 1).clamp_(0, data.shape[0] - half)
-        z = torch.where(escaped, P.NIBBLE_ESCAPE + _gather(extra, idx), nib[:count].int())
+        z = torch.where(escaped, tables.NIBBLE_ESCAPE + _gather(extra, idx), nib[:count].int())
         stats += [escaped.sum(), nib[count:].any().long(), z.max().long() if count else zero]
         return z
     if k > 1:
@@ -215,7 +214,7 @@ def _residuals(data: torch.Tensor, count: int, levels: int, nibbles: bool, stats
 
 def _exceptions(rows_data: torch.Tensor, offsets_data: torch.Tensor, rows: int, exc: int,
                 stats: list) -> tuple[torch.Tensor, torch.Tensor]:
-    """Exception row ids (E,) int64 and offsets (E, 3) float32 (``layout_packed.read_exceptions``);
+    """Exception row ids (E,) int64 and offsets (E, 3) float32 (``engine_numpy.layout_packed.read_exceptions``);
     appends the checks (bad deltas, last id, non-finite offsets) to ``stats``."""
     if rows_data.shape[0] != 8 * exc:
         raise CodecError(f"byte-plane stream has {rows_data.shape[0]} bytes, expected {exc} x 8")
@@ -241,7 +240,7 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
         device = torch.device("cuda", torch.cuda.current_device())
     tab = _tables(device)
     octree, occupancy, split_stream, offsets_stream, exc_rows_stream, exc_offsets_stream = _upload(streams, device)
-    coords, context = _decode_octree(octree, octree_levels(res), n, tab)
+    coords, context = _decode_octree(octree, tables.octree_levels(res), n, tab)
     if occupancy.shape[0] != n:
         raise CodecError(f"occupancy stream has {occupancy.shape[0]} bytes for {n} voxels")
 
@@ -285,7 +284,7 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
         raise CodecError(f"exception row {last_id} beyond the {rows} stored rows")
     if non_finite:
         raise CodecError("exception offsets contain NaN or infinite values")
-    k = P.digits_per_byte(levels)
+    k = tables.digits_per_byte(levels)
     valid = levels**k
     if k > 1 and valid < 256 and symbol_max >= valid:
         raise CodecError(f"digit symbol {symbol_max} beyond {levels}**{k}")
@@ -325,7 +324,7 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     pred = _gather(_predicted(levels, device), _gather(row_context, order))
     q = torch.remainder(pred + ((z >> 1) ^ -(z & 1)), levels)
     offsets = torch.empty((rows, 3), dtype=torch.float32, device=device)
-    offsets.index_copy_(0, order, ((q.double() + 0.5) * (1.0 / levels)).float())  # as ``quantize.dequantise`` rounds it
+    offsets.index_copy_(0, order, ((q.double() + 0.5) * (1.0 / levels)).float())  # as ``tables.dequantise`` rounds it
     if exc:
         offsets.index_copy_(0, exc_ids, exc_offsets)
     verts = torch.zeros((n, T.MAX_GROUPS, 3), dtype=torch.float32, device=device)

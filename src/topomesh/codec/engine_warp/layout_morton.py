@@ -1,13 +1,13 @@
-"""The Morton layout (``layout_morton``) written and read by compiled warp kernels: byte for byte the
-same streams, and the same grid back, as the numpy reference (``engine="numpy"``), in a handful of
-passes over the voxels instead of dozens of numpy ones (3-6x faster on large grids).
+"""The Morton layout (``engine_numpy.layout_morton``) written and read by compiled warp kernels: byte
+for byte the same streams, and the same grid back, as the numpy reference (``engine="numpy"``), in a
+handful of passes over the voxels instead of dozens of numpy ones (3-6x faster on large grids).
 
 Encoding: one pass in input order (Morton code, case, split byte, quantised and folded offsets per
-voxel, sequential reads of the grid), a counting sort of the codes (by the top digit, then each bucket in
-cache; warp's radix sort beyond res 1024), then two passes in Morton order
-side by side on two threads (residual and split streams; blocks: occupancy and the octree's last
-level). Decoding: the octree level by level, one pass for the corner cases (and the row histogram),
-one for the outputs, in two halves on two threads.
+voxel, sequential reads of the grid), a counting sort of the codes (by the top digit, then each bucket
+in cache; warp's radix sort beyond res 1024), then two passes in Morton order side by side on two
+threads (residual and split streams; blocks: occupancy and the octree's last level). Decoding: the
+octree level by level, one pass for the corner cases (and the row histogram), one for the outputs, in
+two halves on two threads.
 
 The kernels run on the CPU (the streams are host bytes; a grid on another device is copied over,
 and a decoded one copied to ``device``). Warp compiles them on first use (seconds, once per machine:
@@ -24,34 +24,26 @@ import numpy as np
 import torch
 import warp as wp
 
-from topomesh.codec import bitpack as P
-from topomesh.codec import kernels_decode as KD
-from topomesh.codec import kernels_encode as KE
-from topomesh.codec import quantize as Q
+from topomesh.codec import tables
 from topomesh.codec.container import FLAG_ALL_SPLIT_BITS, FLAG_NIBBLE_RESIDUALS, FLAG_RAW_OCCUPANCY, thread_pool
+from topomesh.codec.engine_numpy.layout_packed import exception_streams, read_exceptions
+from topomesh.codec.engine_warp import kernels_decode as KD
+from topomesh.codec.engine_warp import kernels_encode as KE
 from topomesh.codec.errors import CodecError
-from topomesh.codec.layout_packed import exception_streams, read_exceptions
-from topomesh.codec.occupancy import _tables as occupancy_tables
-from topomesh.codec.octree import octree_levels
-from topomesh.codec.records import grid_arrays
+from topomesh.codec.grid_fields import grid_arrays
 from topomesh.geometry import dmc_tables as T
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.utils.warp_setup import init_warp
 
 CPU = "cpu"
 MAX_VOXELS = 1 << 26  # kernel indices are int32: 6 R <= 24 N values of the offsets stream must stay below 2**31
-NUM_ROW_CONTEXTS = 4 * 256  # 4 case + group
-NUM_BLOCK_CONTEXTS = 8 * 256  # 8 block mask + slot
 
 
 @functools.cache
 def _tables() -> dict[str, wp.array]:
     init_warp()
-    owned, rank, transfer = occupancy_tables()
-    crossing = (Q.CORNER0_CROSSING.astype(np.int32) << np.arange(3, dtype=np.int32)).sum(axis=1)
-    spread = np.zeros(1024, dtype=np.uint64)
-    for bit in range(10):
-        spread |= ((np.arange(1024, dtype=np.uint64) >> np.uint64(bit)) & np.uint64(1)) << np.uint64(3 * bit)
+    owned, rank, transfer = tables.occupancy_tables()
+    crossing = (tables.CORNER0_CROSSING.astype(np.int32) << np.arange(3, dtype=np.int32)).sum(axis=1)
     expand = (((np.arange(256)[:, None] >> np.arange(8)) & 1).astype(np.uint8)).view("<u8").reshape(256)
     axes = [[a for a in range(3) if m >> a & 1] for m in range(8)]  # the axes of each crossing mask m
     # at 8 m + v: split byte v's bits on the axes of m moved down (compact), and the inverse (deposit)
@@ -59,9 +51,9 @@ def _tables() -> dict[str, wp.array]:
                        dtype=np.int32)
     deposit = np.array([sum((v >> j & 1) << a for j, a in enumerate(axes[m])) for m in range(8) for v in range(8)],
                        dtype=np.int32)
-    host = {"compact": compact, "deposit": deposit, "spread": spread, "expand": expand,
-            "rows_per_case": Q.ROWS_PER_CASE.astype(np.int32), "crossing": crossing.astype(np.int32),
-            "popcount": np.array([bin(i).count("1") for i in range(256)], dtype=np.int32),
+    host = {"compact": compact, "deposit": deposit, "spread": tables.spread_table(10), "expand": expand,
+            "rows_per_case": tables.ROWS_PER_CASE.astype(np.int32), "crossing": crossing.astype(np.int32),
+            "popcount": tables.POPCOUNT.astype(np.int32),
             "owned": owned, "rank": rank.astype(np.int32), "transfer": np.ascontiguousarray(transfer)}
     for module in (KE, KD):  # loaded here, once, not by two threads racing at their first launch
         wp.load_module(module, device=CPU)
@@ -70,13 +62,13 @@ def _tables() -> dict[str, wp.array]:
 
 @functools.cache
 def _predicted(levels: int) -> wp.array:
-    return wp.array(np.ascontiguousarray(Q._predicted_table(levels)), dtype=wp.int32, device=CPU)
+    return wp.array(np.ascontiguousarray(tables.predicted_table(levels)), dtype=wp.int32, device=CPU)
 
 
 @functools.cache
 def _dequantised(levels: int) -> wp.array:
-    """The float32 offset (q + 0.5) / levels of each level q (``quantize.dequantise``)."""
-    return wp.array(Q.dequantise(np.arange(levels), levels), dtype=wp.float32, device=CPU)
+    """The float32 offset (q + 0.5) / levels of each level q (``tables.dequantise``)."""
+    return wp.array(tables.dequantise(np.arange(levels), levels), dtype=wp.float32, device=CPU)
 
 
 def _wp(a: np.ndarray, dtype) -> wp.array:
@@ -156,8 +148,9 @@ def _sort_by_code(codes: wp.array, words: wp.array, n: int, key_bits: int, unord
 
 
 def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] | None:
-    """The Morton layout's streams of ``grid`` (as ``layout_morton.write`` after ``records_from_grid``),
-    flags, N, R and E; None where the numpy path must do it (see the module docstring)."""
+    """The Morton layout's streams of ``grid`` (as ``engine_numpy.layout_morton.write`` after
+    ``records_from_grid``), flags, N, R and E; None where the numpy path must do it (see the module
+    docstring)."""
     coords, occ, verts, split = grid_arrays(grid)
     n, res = coords.shape[0], int(grid.res)
     if not 0 < n <= MAX_VOXELS or verts.dtype != np.float32:
@@ -168,9 +161,9 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
     words = wp.empty(n, dtype=wp.uint16, device=CPU)
     record8 = wp.empty((n, 12) if not two_bytes else (1, 12), dtype=wp.uint8, device=CPU)
     record16 = wp.empty((n, 12) if two_bytes else (1, 12), dtype=wp.uint16, device=CPU)
-    row_histograms = wp.zeros((2, NUM_ROW_CONTEXTS), dtype=wp.int32, device=CPU)
+    row_histograms = wp.zeros((2, tables.NUM_ROW_CONTEXTS), dtype=wp.int32, device=CPU)
     counters = wp.zeros((2, 4), dtype=wp.int32, device=CPU)
-    depth = octree_levels(res)
+    depth = tables.octree_levels(res)
     key_shift = _top_shift(3 * depth)
     top_histogram = wp.zeros((2, 1024), dtype=wp.int32, device=CPU)
     occ_words = np.ascontiguousarray(occ).view("<u8").reshape(n)
@@ -190,7 +183,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
         unordered += 1
     codes, order, words = _sort_by_code(codes, words, n, 3 * depth, unordered, top_histogram.numpy())
 
-    kept, k = rows - exc, P.digits_per_byte(levels)
+    kept, k = rows - exc, tables.digits_per_byte(levels)
     row_cursor = wp.array(np.cumsum(row_histograms.numpy().sum(axis=0), dtype=np.int32)
                           - row_histograms.numpy().sum(axis=0), dtype=wp.int32, device=CPU)
     case = wp.empty(n, dtype=wp.uint8, device=CPU)
@@ -209,7 +202,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
             split_pass()
         _launch(KE.rows_pass_serial, 1, [n, order, words, record8, record16, tab["rows_per_case"], row_cursor, kept,
                                          two_bytes, residuals, exception_rows])
-        if P.nibble_coded(levels):
+        if tables.nibble_coded(levels):
             coded = wp.empty(max(1, 3 * kept + (3 * kept + 1) // 2), dtype=wp.uint8, device=CPU)
             escapes = wp.zeros(1, dtype=wp.int32, device=CPU)
             _launch(KE.pack_nibbles_serial, 1, [residuals, 3 * kept, coded, escapes])
@@ -231,7 +224,7 @@ def write(grid: DMCGrid, levels: int) -> tuple[list[bytes], int, int, int, int] 
         raise CodecError(f"grid.coords contain {duplicates} duplicate voxel(s)")
     num_bits, stray = (int(v) for v in row_totals.numpy())
     exc_streams = _exceptions(exception_rows.numpy(), order.numpy(), coords, verts)
-    flags = FLAG_NIBBLE_RESIDUALS if P.nibble_coded(levels) else 0
+    flags = FLAG_NIBBLE_RESIDUALS if tables.nibble_coded(levels) else 0
     if stray:
         flags |= FLAG_ALL_SPLIT_BITS
         split_stream = split8.numpy().tobytes()
@@ -263,7 +256,7 @@ def _blocks(codes: wp.array, words: wp.array, n: int,
     parents = wp.empty(n, dtype=wp.uint64, device=CPU)
     context = wp.empty(n, dtype=wp.int32, device=CPU)
     stored = wp.empty(n, dtype=wp.uint8, device=CPU)
-    histogram = wp.zeros(NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
+    histogram = wp.zeros(tables.NUM_BLOCK_CONTEXTS, dtype=wp.int32, device=CPU)
     totals = wp.zeros(3, dtype=wp.int32, device=CPU)
     _launch(KE.blocks_pass_serial, 1, [n, codes, words, tab["owned"], tab["transfer"], masks, parents, context,
                                        stored, histogram, totals])
@@ -299,13 +292,13 @@ def read(streams: list[bytes], res: int, levels: int, n: int, rows: int, exc: in
     inconsistency, found before a kernel could index past an array."""
     tab = _tables()
     w_masks, parents, parent_pos, block_histogram = _decode_octree(np.frombuffer(streams[0], dtype=np.uint8),
-                                                                   octree_levels(res), n)
+                                                                   tables.octree_levels(res), n)
     exc_rows, exc_offsets = read_exceptions(streams[4], streams[5], rows, exc)
     w_exc_rows = _wp(exc_rows.astype(np.int32), wp.int32) if exc else wp.zeros(1, dtype=wp.int32, device=CPU)
     case = wp.empty(n, dtype=wp.uint8, device=CPU)
     stored = wp.empty(n, dtype=wp.uint8, device=CPU)
-    row_histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
-    mid_histogram = wp.zeros(NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
+    row_histogram = wp.zeros(tables.NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
+    mid_histogram = wp.zeros(tables.NUM_ROW_CONTEXTS, dtype=wp.int32, device=CPU)
     totals = wp.zeros(6, dtype=wp.int32, device=CPU)
     mid = n // 2
     coords = wp.empty((n, 3), dtype=wp.int64, device=CPU)
@@ -367,8 +360,9 @@ def _residual_values(data: bytes, count: int, levels: int, flags: int) -> wp.arr
     """The offsets stream's ``count`` folded residuals as bytes (k = ``digits_per_byte`` > 1: unpacked
     digits; FLAG_NIBBLE_RESIDUALS: decoded nibbles; else the stream's one or two byte planes,
     range-checked by ``voxels_out``); CodecError on digit symbols >= levels**k, nonzero padding
-    (``bitpack.unpack_digits``, ``unpack_nibbles``) or escape bytes that do not match the escapes."""
-    k = P.digits_per_byte(levels)
+    (``engine_numpy.bitpack.unpack_digits``, ``unpack_nibbles``) or escape bytes that do not match
+    the escapes."""
+    k = tables.digits_per_byte(levels)
     sym = np.frombuffer(data, dtype=np.uint8)
     if flags & FLAG_NIBBLE_RESIDUALS:
         if sym.size < (count + 1) // 2:
@@ -385,7 +379,7 @@ def _residual_values(data: bytes, count: int, levels: int, flags: int) -> wp.arr
         return out
     if k == 1:
         return _wp(sym if sym.size else np.zeros(1, np.uint8), wp.uint8)
-    table, valid = P._digit_table(levels)
+    table, valid = tables.digit_table(levels)
     if valid < 256 and sym.size and int(sym.max()) >= valid:
         raise CodecError(f"digit symbol {sym.max()} beyond {levels}**{k}")
     if count % k and table[sym[-1], count % k:].any():
@@ -398,13 +392,13 @@ def _residual_values(data: bytes, count: int, levels: int, flags: int) -> wp.arr
 
 @functools.cache
 def _digit_table(levels: int) -> wp.array:
-    return wp.array(np.ascontiguousarray(P._digit_table(levels)[0]), dtype=wp.uint8, device=CPU)
+    return wp.array(np.ascontiguousarray(tables.digit_table(levels)[0]), dtype=wp.uint8, device=CPU)
 
 
 def _decode_octree(masks: np.ndarray, depth: int, n: int) -> tuple[wp.array, wp.array, int, np.ndarray]:
     """The octree stream's masks (as a warp array), its last level's nodes (N', 3) int32 and the
     position of their masks, and the histogram (2048,) of the leaves' block contexts, level by level;
-    each level's size is checked before it is expanded (``octree.decode_octree``), and the leaf count
+    each level's size is checked before it is expanded (``engine_numpy.octree.decode_octree``), and the leaf count
     against n."""
     tab = _tables()
     w_masks = _wp(masks, wp.uint8) if masks.size else wp.zeros(1, dtype=wp.uint8, device=CPU)

@@ -1,10 +1,10 @@
-"""Warp kernels of the Morton layout's decoder (``fast_morton.read``).
+"""Warp kernels of the Morton layout's decoder (``engine_warp.layout_morton.read``).
 
 Every size these kernels index with has been checked against the header and the stream lengths by
-``fast_morton.read`` before the launch (the kernels run unchecked, compiled C++ on the CPU), so a
-damaged file is a CodecError raised in Python, never an access outside an array. ``*_serial``
-kernels run one thread (see ``kernels_encode``). N voxels, R stored rows, M = R - E rows that are
-not exceptions.
+``engine_warp.layout_morton.read`` before the launch (the kernels run unchecked, compiled C++ on the
+CPU), so a damaged file is a CodecError raised in Python, never an access outside an array. ``*_serial``
+kernels run one thread (see ``kernels_encode``). N voxels, R stored rows, M = R - E rows that are not
+exceptions.
 """
 
 # warp kernels need int(0) to declare mutable locals and int(...) to widen unsigned bytes
@@ -141,7 +141,7 @@ def cases_serial(nodes: int, masks: wp.array(dtype=wp.uint8), start: int, raw: i
 def unpack_digits(data: wp.array(dtype=wp.uint8), count: int, k: int, digits: wp.array2d(dtype=wp.uint8),
                   out: wp.array(dtype=wp.uint8)):
     """Per byte (ceil(count / k) threads): its k base-L digits, first most significant, from the table
-    digits (256, k) (``bitpack._digit_table``), to out (count,)."""
+    digits (256, k) (``tables.digit_table``), to out (count,)."""
     b = wp.tid()
     sym = int(data[b])
     for d in range(k):
@@ -166,7 +166,7 @@ def voxels_serial(start: int, end: int, r0: int, e0: int, bit0: int, cases: wp.a
     """One thread, voxels start..end - 1 in Morton order (r0, e0, bit0: the rows, exceptions and
     crossing split bits before voxel start): corner occupancy (N,) as words of 8 bytes 0/1 (``expand``
     (256,) the word of each case), split bits (N, 3) as 0/1 bytes, and the dual vertices (N, 4, 3)
-    float32, ``coords + (q + 0.5) / levels`` (as ``quantize.dequantise`` rounds it: ``dequantised``
+    float32, ``coords + (q + 0.5) / levels`` (as ``tables.dequantise`` rounds it: ``dequantised``
     (levels,) float32 of q) or ``coords`` +
     the exact exception offset (E, 3), 0 beyond the voxel's rows. The crossing split bits: the next
     popcount(m) bits of split_stream (last index ``last_byte``) put on the crossing axes m by
@@ -224,9 +224,9 @@ def voxels_serial(start: int, end: int, r0: int, e0: int, bit0: int, cases: wp.a
 @wp.kernel
 def unpack_nibbles_serial(data: wp.array(dtype=wp.uint8), size: int, count: int, levels: int,
                           out: wp.array(dtype=wp.uint8), totals: wp.array(dtype=wp.int32)):
-    """One thread: inverse of ``bitpack.pack_nibbles`` from data[:size] (size >= ceil(count / 2), checked
-    by the caller) to out (count,); totals = (escape bytes missing or left over, or nonzero padding;
-    a value >= levels, stored as 0)."""
+    """One thread: inverse of ``engine_numpy.bitpack.pack_nibbles`` from data[:size] (size >= ceil(count
+    / 2), checked by the caller) to out (count,); totals = (escape bytes missing or left over, or
+    nonzero padding; a value >= levels, stored as 0)."""
     half = (count + 1) // 2
     e = half
     bad = int(0)

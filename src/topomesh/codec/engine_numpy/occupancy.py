@@ -13,41 +13,10 @@ bits a voxel with zstd on a remeshed mesh at res 256).
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
 
 from topomesh.codec.errors import CodecError
-
-
-@functools.cache
-def _tables() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """OWNED (2048,) uint8: the corners a voxel owns, by context ``8 * block_mask + slot``;
-    RANK (2048,) int64: its index among the block's voxels; TRANSFER (8, 8, 256) uint8: the bits of
-    slot s's corners read from the case byte of slot t, for the corners the two share."""
-    corner = np.array([[c & 1, (c >> 1) & 1, (c >> 2) & 1] for c in range(8)])  # dmc_tables numbering
-    slot = np.array([[(s >> 2) & 1, (s >> 1) & 1, s & 1] for s in range(8)])  # Morton: x most significant
-    point_id = (slot[:, None, :] + corner[None, :, :]) @ np.array([9, 3, 1])  # (8, 8) in the 3x3x3 lattice
-    owned = np.zeros(2048, dtype=np.uint8)
-    rank = np.zeros(2048, dtype=np.int64)
-    for m in range(1, 256):
-        present = [s for s in range(8) if (m >> s) & 1]
-        seen: set[int] = set()
-        for i, s in enumerate(present):
-            rank[8 * m + s] = i
-            for c in range(8):
-                if int(point_id[s, c]) not in seen:
-                    seen.add(int(point_id[s, c]))
-                    owned[8 * m + s] |= 1 << c
-    byte = np.arange(256)
-    transfer = np.zeros((8, 8, 256), dtype=np.uint8)
-    for t in range(8):
-        for s in range(8):
-            for c in range(8):
-                hit = np.flatnonzero(point_id[t] == point_id[s, c])
-                if hit.size:
-                    transfer[t, s] |= (((byte >> hit[0]) & 1) << c).astype(np.uint8)
-    return owned, rank, transfer
+from topomesh.codec.tables import occupancy_tables
 
 
 def block_context(codes: np.ndarray) -> np.ndarray:
@@ -64,7 +33,7 @@ def block_context(codes: np.ndarray) -> np.ndarray:
 def encode_occupancy(case: np.ndarray, context: np.ndarray) -> bytes:
     """case: (N,) uint8 corner cases of voxels in Morton order, context: (N,) their ``block_context``.
     Returns N bytes."""
-    owned, _, _ = _tables()
+    owned, _, _ = occupancy_tables()
     return (case & owned[context])[np.argsort(context.astype(np.uint16), kind="stable")].tobytes()
 
 
@@ -78,7 +47,7 @@ def decode_occupancy(data: bytes, context: np.ndarray) -> np.ndarray:
     n = context.shape[0]
     if len(data) != n:
         raise CodecError(f"occupancy stream has {len(data)} bytes for {n} voxels")
-    owned, rank, transfer = _tables()
+    owned, rank, transfer = occupancy_tables()
     stored = np.empty(n, dtype=np.uint8)
     stored[np.argsort(context.astype(np.uint16), kind="stable")] = np.frombuffer(data, dtype=np.uint8)
     if bool((stored & ~owned[context]).any()):

@@ -1,5 +1,5 @@
-"""Warp kernels of the Morton layout's encoder (``fast_morton.write``): the same streams as
-``layout_morton.write``, in a few compiled passes instead of dozens of numpy ones.
+"""Warp kernels of the Morton layout's encoder (``engine_warp.layout_morton.write``): the same streams
+as ``engine_numpy.layout_morton.write``, in a few compiled passes instead of dozens of numpy ones.
 
 Kernels named ``*_serial`` run one thread that walks the voxels in Morton order (stable counting
 sorts, runs of octree siblings, bit cursors): on the CPU, where warp runs every kernel on one thread,
@@ -19,8 +19,8 @@ wp.set_module_options({"enable_backward": False})
 
 @wp.func
 def morton_code(x: wp.int64, y: wp.int64, z: wp.int64, spread: wp.array(dtype=wp.uint64)) -> wp.uint64:
-    """Morton code of (x, y, z) < 2**20 (``morton.morton_encode``), by lookups in ``spread`` (1024,),
-    bit i of a 10-bit integer moved to bit 3 i."""
+    """Morton code of (x, y, z) < 2**20 (``engine_numpy.morton.morton_encode``), by lookups in
+    ``spread`` (1024,), bit i of a 10-bit integer moved to bit 3 i."""
     lo = wp.int64(1023)
     ten = wp.int64(10)
     sx = spread[int(x & lo)] | (spread[int((x >> ten) & lo)] << wp.uint64(30))
@@ -31,7 +31,7 @@ def morton_code(x: wp.int64, y: wp.int64, z: wp.int64, spread: wp.array(dtype=wp
 
 @wp.func
 def fold(q: int, pred: int, levels: int, half: int) -> int:
-    """Zig-zag folded ``q - pred`` modulo ``levels`` (``quantize.fold_residual``) for q, pred in
+    """Zig-zag folded ``q - pred`` modulo ``levels`` (``engine_numpy.quantize.fold_residual``) for q, pred in
     [0, levels), half = (levels + 1) // 2: two compares instead of a division."""
     r = q - pred
     if r < 0:
@@ -54,7 +54,7 @@ def voxel_records(start: int, coords: wp.array2d(dtype=wp.int64), occ: wp.array(
     voxel (N,) (its 8 bytes 0/1): Morton code (N,) uint64, the word (N,) uint16 corner case (bit c =
     corner c) | split byte << 8 (bit a = axis a) | exceptions << 11 (bit g set for an exception row:
     an offset outside [0, 1] or not finite), and the record (N, 12) that the Morton pass gathers:
-    [3 g + k] for each of its ``rows_per_case`` rows g the quantised offsets (``quantize.quantise``)
+    [3 g + k] for each of its ``rows_per_case`` rows g the quantised offsets (``engine_numpy.quantize.quantise``)
     folded against the case prediction, in record8 (uint8: levels <= 256) or, with two_bytes,
     record16 (uint16) (the other one unused). histogram (1024,): rows by
     context 4 case + g, exceptions left out; counters = (voxels outside [0, res), exception rows,
@@ -210,7 +210,7 @@ def sort_buckets(first: int, last: int, bucket_start: wp.array(dtype=wp.int32), 
 @wp.kernel
 def pack_digits(values: wp.array(dtype=wp.uint8), count: int, levels: int, k: int, out: wp.array(dtype=wp.uint8)):
     """ceil(count / k) threads: k consecutive values as one base-``levels`` byte, first most
-    significant, zero padded (``bitpack.pack_digits``)."""
+    significant, zero padded (``engine_numpy.bitpack.pack_digits``)."""
     b = wp.tid()
     sym = int(0)
     for d in range(k):
@@ -389,7 +389,7 @@ def octree_level_serial(n: int, codes: wp.array(dtype=wp.uint64), masks: wp.arra
 @wp.kernel
 def pack_nibbles_serial(values: wp.array(dtype=wp.uint8), count: int, out: wp.array(dtype=wp.uint8),
                         totals: wp.array(dtype=wp.int32)):
-    """One thread: ``bitpack.pack_nibbles`` of values (count,) into out (at least ceil(count / 2) +
+    """One thread: ``engine_numpy.bitpack.pack_nibbles`` of values (count,) into out (at least ceil(count / 2) +
     count): the 4-bit codes, then the escape bytes; totals[0] = escapes."""
     half = (count + 1) // 2
     e = int(0)

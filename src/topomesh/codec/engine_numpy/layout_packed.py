@@ -15,11 +15,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from topomesh.codec import bitpack as P
-from topomesh.codec import quantize as Q
+from topomesh.codec.engine_numpy import bitpack as P
+from topomesh.codec.engine_numpy import quantize as Q
+from topomesh.codec.engine_numpy.records import VoxelRecords
 from topomesh.codec.errors import CodecError
-from topomesh.codec.octree import octree_levels
-from topomesh.codec.records import VoxelRecords
+from topomesh.codec.tables import octree_levels
 
 MAX_AXIS_BITS = 17  # 3 * 17 + 11 bits fill one 64-bit word
 MAX_RES = 1 << MAX_AXIS_BITS

@@ -12,14 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from topomesh.codec.errors import CodecError
+from topomesh.codec.tables import POPCOUNT
 
-_POPCOUNT = np.array([bin(i).count("1") for i in range(256)], dtype=np.int64)
 _ONE = np.uint64(1)
-
-
-def octree_levels(res: int) -> int:
-    """Bits per axis (octree depth) needed for coordinates in [0, res)."""
-    return max(1, (res - 1).bit_length())
 
 
 def encode_octree(codes: np.ndarray, levels: int) -> np.ndarray:
@@ -63,7 +58,7 @@ def decode_octree(masks: np.ndarray, levels: int, num_leaves: int) -> tuple[np.n
         if not level_masks.all():
             raise CodecError(f"octree node without children at level {level}")
         pos += n
-        children = int(_POPCOUNT[level_masks].sum())
+        children = int(POPCOUNT[level_masks].sum())
         if children > num_leaves:
             raise CodecError(f"octree level {level + 1} has {children} nodes, more than the {num_leaves} voxels")
         node, slot = np.nonzero(np.unpackbits(level_masks[:, None], axis=1, bitorder="little"))
