@@ -334,7 +334,9 @@ def test_prepare_settings_carry_every_output_field_of_the_remesher():
     fields = {f.name for f in dataclasses.fields(Remesher)}
     assert set(s.identity()["remesh"]) == fields - {"res", "device"}
     assert s.make_remesher() == dataclasses.replace(r, res=16)  # the same remesher, at the data resolution
-    assert s.identity()["remesh"] == {"distance": "l2", "eps": 1.0, "crossing_iters": 3}
+    ident = s.identity()["remesh"]
+    assert {k: ident[k] for k in ("distance", "eps", "crossing_iters")} == {"distance": "l2", "eps": 1.0,
+                                                                           "crossing_iters": 3}
     # explicit defaults and omitted ones are the same settings (the same cache folder)
     assert PrepareSettings(res=16).identity() == PrepareSettings.from_remesher(Remesher(), res=16).identity()
     assert PrepareSettings(res=16, eps=0.75).identity() == PrepareSettings(res=16).identity()
@@ -347,7 +349,7 @@ def test_prepare_settings_carry_every_output_field_of_the_remesher():
 
 
 def test_a_new_remesher_field_flows_into_the_settings_without_a_change_in_data(monkeypatch):
-    """A field the Remesher gains (here a subclass with ``surface``) reaches the worker's remesher and
+    """A field the Remesher gains (here a subclass with ``future``) reaches the worker's remesher and
     the identity; a settings.json written before it existed reads at its default."""
     import dataclasses
 
@@ -355,13 +357,13 @@ def test_a_new_remesher_field_flows_into_the_settings_without_a_change_in_data(m
 
     @dataclasses.dataclass(frozen=True)
     class Future(Remesher):
-        surface: str = "envelope"
+        future: str = "old"
 
     monkeypatch.setattr(prepare_types, "remesher_class", lambda: Future)
-    s = PrepareSettings.from_remesher(Future(surface="true"), res=16)
-    assert s.make_remesher().surface == "true" and s.identity()["remesh"]["surface"] == "true"
+    s = PrepareSettings.from_remesher(Future(future="new"), res=16)
+    assert s.make_remesher().future == "new" and s.identity()["remesh"]["future"] == "new"
     assert s.identity() != PrepareSettings.from_remesher(Future(), res=16).identity()
     before = {"res": 16, "samples": 32768, "seed": 0, "remesh": {"distance": "linf", "eps": 0.75, "crossing_iters": 4}}
-    assert PrepareSettings.from_identity(before).identity()["remesh"]["surface"] == "envelope"
+    assert PrepareSettings.from_identity(before).identity()["remesh"]["future"] == "old"
     with pytest.raises(ValueError, match=r"cannot be stored in settings\.json"):
-        PrepareSettings.from_remesher(Future(surface=object()), res=16).identity()
+        PrepareSettings.from_remesher(Future(future=object()), res=16).identity()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -16,6 +17,7 @@ import pytest
 from topomesh import codec
 from topomesh.data import manifest as mf
 from topomesh.data.prepare import PrepareSettings, discover, prepare_dataset
+from topomesh.remesh.pipeline import Remesher
 
 GOOD = ["featuretype.stl", "joined_tetrahedra.obj", "soup.stl", "thingi10k_59849.stl"]
 SETTINGS = PrepareSettings(res=16, samples=512)
@@ -69,7 +71,10 @@ def test_settings_mismatch_is_refused(tmp_path, shared_meshes):
     out = tmp_path / "out"
     prepare_dataset(src, out, SETTINGS, workers=0, progress=False)
     stored = json.loads((out / mf.SETTINGS).read_text())
-    assert stored["remesh"] == {"distance": "linf", "eps": 0.75, "crossing_iters": 4}  # every remesher setting
+    # every remesher setting but res and device, at its default
+    assert set(stored["remesh"]) == {f.name for f in dataclasses.fields(Remesher)} - {"res", "device"}
+    assert {k: stored["remesh"][k] for k in ("distance", "eps", "crossing_iters")} == {
+        "distance": "linf", "eps": 0.75, "crossing_iters": 4}
     assert mf.read_manifest(out)[0]["remesh"] == stored["remesh"]
     for other in (PrepareSettings(res=32, samples=512), PrepareSettings(res=16, samples=512, distance="l2"),
                   PrepareSettings(res=16, samples=512, remesh_options={"crossing_iters": 2})):
