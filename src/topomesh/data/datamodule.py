@@ -8,9 +8,10 @@ train / val / test and served as sparse batches (``collate.MeshBatch``).
 on first use), the hook of a progressive-resolution curriculum. Splits are deterministic: items are
 sorted by id; with ``holdout`` the last ``num_test`` items are the test set and the ``num_val``
 before them the validation set, without it (overfitting checks) val and test are the first items of
-the training set. The training order is reshuffled every epoch from ``(seed, epoch)``, and the
-training loader's checkpointed state skips the batches already trained on, so a run resumed from
-any step (mid-epoch included) sees the same batches as an uninterrupted one.
+the training set; records that carry their own ``split`` (``corpus.CorpusSource``) keep it. The
+training order is reshuffled every epoch from ``(seed, epoch)``, and the training loader's
+checkpointed state skips the batches already trained on, so a run resumed from any step (mid-epoch
+included) sees the same batches as an uninterrupted one.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from torch.utils.data import DataLoader, DistributedSampler
 
 from topomesh.data import manifest as mf
 from topomesh.data.collate import MeshBatch, PaddedIndex, collate_meshes
+from topomesh.data.corpus import split_by_field
 from topomesh.data.datasets import POINT_MODES, MeshDataset
 from topomesh.data.prepare_types import PrepareSettings
 from topomesh.data.sources import DataSource, DataSourceError
@@ -174,6 +176,11 @@ class MeshDataModule(L.LightningDataModule):
         n = len(records)
         if n == 0:
             raise DataSourceError(f"{self.source.describe()}: no usable item (every mesh failed to prepare?)")
+        if any("split" in r for r in records):  # a corpus: each record's own (hash) split
+            parts = split_by_field(records)
+            if not parts["train"]:
+                raise DataSourceError(f"{self.source.describe()}: no item in the training split")
+            return {k: v or parts["train"][:1] for k, v in parts.items()}
         if not self.holdout:
             return {"train": records, "val": records[: max(1, self.num_val)], "test": records[: max(1, self.num_test)]}
         if n <= self.num_val + self.num_test:

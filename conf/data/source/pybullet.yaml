@@ -1,0 +1,3 @@
+_target_: topomesh.data.corpus.PyBulletSource
+root: null       # null: the installed pybullet wheel's pybullet_data/random_urdfs (pip install 'topomesh[pybullet]')
+limit: ${data.limit}

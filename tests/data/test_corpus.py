@@ -1,0 +1,102 @@
+"""The training corpus: pybullet objects, the mixture source and its hash splits."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from tests.helpers import assert_valid_mesh
+from topomesh import codec
+from topomesh.data import manifest as mf
+from topomesh.data.corpus import CorpusSource, PyBulletSource, hash_split, split_by_field
+from topomesh.data.datamodule import MeshDataModule
+from topomesh.data.prepare_types import PrepareSettings
+from topomesh.data.sources import DataSourceError, MeshFolderSource, ProceduralSource
+from topomesh.geometry.dmc_grid import DMCGrid
+
+SHARED = ["fandisk.obj", "soup.stl"]
+
+
+def settings(res=16) -> PrepareSettings:
+    return PrepareSettings.from_remesher(None, res=res, samples=512, seed=0)
+
+
+def test_hash_split_is_deterministic_and_near_its_fractions():
+    ids = [f"cad/{i:04d}" for i in range(4000)]
+    a = [hash_split(i, 0.1, 0.2) for i in ids]
+    assert a == [hash_split(i, 0.1, 0.2) for i in ids]
+    assert abs(a.count("test") / len(ids) - 0.2) < 0.03 and abs(a.count("val") / len(ids) - 0.1) < 0.03
+    # a larger test fraction only moves items from train / val into test, never out of test
+    b = [hash_split(i, 0.1, 0.3) for i in ids]
+    assert all(y == "test" for x, y in zip(a, b, strict=True) if x == "test")
+
+
+def test_pybullet_source_prepares_watertight_items(tmp_path):
+    pytest.importorskip("pybullet_data", reason="pybullet is not installed (pip install 'topomesh[pybullet]')")
+    src = PyBulletSource(limit=2)
+    root = src.prepared_root(settings(), tmp_path, progress=False)
+    records = mf.read_manifest(root)
+    assert [r["id"] for r in records] == ["000__000", "001__001"]
+    for r in records:
+        grid = codec.decode((root / r["dmc"]).read_bytes())
+        assert isinstance(grid, DMCGrid) and grid.res == 16
+        mesh = grid.to_mesh()
+        assert_valid_mesh(mesh.verts, mesh.faces, watertight=True)
+
+
+def test_pybullet_source_errors(tmp_path):
+    with pytest.raises(DataSourceError, match="not found"):
+        PyBulletSource(root=str(tmp_path / "absent"))
+    with pytest.raises(DataSourceError, match="holds no NNN/NNN"):
+        PyBulletSource(root=str(tmp_path))
+
+
+@pytest.fixture
+def corpus(shared_meshes):
+    return CorpusSource({
+        "cad": {"source": ProceduralSource(12, seed=0), "weight": 2.5},
+        "shared": {"source": MeshFolderSource(str(shared_meshes), include=SHARED), "split": "test"},
+    }, val_fraction=0.2, test_fraction=0.2)
+
+
+def test_corpus_holds_the_shared_meshes_out_and_labels_items(corpus, tmp_path):
+    root = corpus.prepared_root(settings(), tmp_path, progress=False)
+    records = mf.read_manifest(root)
+    assert len(records) == 12 + len(SHARED)
+    parts = split_by_field(records)
+    train_ids = {r["id"] for r in parts["train"]}
+    assert not any(i.startswith("shared/") for i in train_ids)
+    assert {r["id"] for r in parts["test"]} >= {"shared/fandisk", "shared/soup"}
+    assert {r["id"] for r in parts["val"]}.isdisjoint(train_ids)
+    cad = [r for r in records if r["corpus"] == "cad"]
+    assert all(r["label"] == r["id"].split("_", 1)[1] for r in cad)  # cad/0003_slot -> slot
+    # weight 2.5: every training item listed 2 or 3 times
+    counts = {i: sum(r["id"] == i for r in parts["train"]) for i in train_ids}
+    assert set(counts.values()) <= {2, 3}
+    # the corpus folder is a view: its records point into the sources' own prepared folders
+    for r in records:
+        assert (root / r["dmc"]).is_file() and ".." in r["dmc"]
+    # the same inputs give the same folder (nothing prepared again)
+    assert corpus.prepared_root(settings(), tmp_path, progress=False) == root
+
+
+def test_datamodule_serves_the_corpus_splits(corpus, tmp_path):
+    dm = MeshDataModule(corpus, res=16, cache_dir=str(tmp_path), samples=512, eval_points=256, batch_size=4,
+                        progress=False)
+    dm.setup("fit")
+    test_ids = {r["id"] for r in dm.splits["test"].records}
+    assert {"shared/fandisk", "shared/soup"} <= test_ids
+    assert not any(r["id"].startswith("shared/") for r in dm.splits["train"].records)
+    batch = next(iter(dm.train_dataloader()))
+    assert len(batch.gts) == 4 and torch.isfinite(batch.points).all()
+
+
+def test_corpus_config_errors():
+    with pytest.raises(DataSourceError, match="at least one source"):
+        CorpusSource({})
+    with pytest.raises(DataSourceError, match="weight"):
+        CorpusSource({"a": {"source": ProceduralSource(2), "weight": -1}})
+    with pytest.raises(DataSourceError, match="split"):
+        CorpusSource({"a": {"source": ProceduralSource(2), "split": "val"}})
+    with pytest.raises(DataSourceError, match="must be a DataSource"):
+        CorpusSource({"a": {"source": "cad"}})
