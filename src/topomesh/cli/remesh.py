@@ -1,8 +1,8 @@
 """``topomesh-remesh IN OUT``: remesh any mesh file into a watertight DMC mesh.
 
-OUT ending in .obj / .ply / .stl / .off / .glb gets the mesh (in the input's coordinates, written by
-trimesh); OUT ending in .dmc gets the DMC record encoded by ``topomesh.codec.encode``. Bad input
-exits with status 2 and one line on stderr.
+OUT ending in a mesh suffix (``topomesh.remesh.io.MESH_SUFFIXES``: .obj .ply .stl .off .glb .gltf)
+gets the mesh (in the input's coordinates, written by trimesh); OUT ending in .dmc gets the DMC
+record encoded by ``topomesh.codec.encode``. Bad input exits with status 2 and one line on stderr.
 """
 
 from __future__ import annotations
@@ -13,8 +13,7 @@ import sys
 from pathlib import Path
 
 from topomesh.remesh.errors import MeshInputError
-
-MESH_SUFFIXES = {".obj", ".ply", ".stl", ".off", ".glb"}
+from topomesh.remesh.io import MESH_SUFFIXES
 
 
 def parse_args(argv=None) -> argparse.Namespace:
@@ -22,7 +21,7 @@ def parse_args(argv=None) -> argparse.Namespace:
 
     ap = argparse.ArgumentParser(prog="topomesh-remesh", description=__doc__.splitlines()[0])
     ap.add_argument("input", help="input mesh (any format trimesh reads)")
-    ap.add_argument("output", help="output: .obj/.ply/.stl/.off/.glb mesh or .dmc record")
+    ap.add_argument("output", help=f"output: {'/'.join(MESH_SUFFIXES)} mesh or .dmc record")
     ap.add_argument("--res", type=int, default=512, help="grid resolution (default 512)")
     ap.add_argument("--distance", choices=("linf", "l2"), default="linf", help="envelope distance (default linf)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
@@ -48,7 +47,7 @@ def main(argv=None) -> int:
     suffix = out.suffix.lower()
     if suffix != ".dmc" and suffix not in MESH_SUFFIXES:
         print(f"topomesh-remesh: unsupported output format {suffix or '(none)'!r} for {out}; "
-              f"use one of {sorted(MESH_SUFFIXES | {'.dmc'})}", file=sys.stderr)
+              f"use one of {[*MESH_SUFFIXES, '.dmc']}", file=sys.stderr)
         return 2
     import torch
 

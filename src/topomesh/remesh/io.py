@@ -20,7 +20,8 @@ from topomesh.remesh.errors import MeshInputError
 __all__ = ["MESH_SUFFIXES", "MeshInputError", "load_mesh"]
 
 # The mesh file types topomesh reads (``load_mesh``) and writes (through trimesh, with the project's
-# dependencies): the one list that folder scans, listings and output checks use.
+# dependencies; a .gltf gets its buffers in .bin files beside it): the one list that folder scans,
+# listings and output checks use.
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 
 
