@@ -23,6 +23,8 @@ from collections.abc import Sequence
 
 import lightning as L
 
+from topomesh.utils.resolution import check_resolution
+
 
 def _check_stages(stages) -> list[tuple[int, int]]:
     try:
@@ -36,8 +38,7 @@ def _check_stages(stages) -> list[tuple[int, int]]:
         if s1 <= s0:
             raise ValueError(f"callbacks.progressive_resolution.stages: steps must increase, got {stages!r}")
     for _, r in out:
-        if r < 8 or r & (r - 1):
-            raise ValueError(f"callbacks.progressive_resolution.stages: res must be a power of two >= 8, got {r}")
+        check_resolution(r, "callbacks.progressive_resolution.stages: res")
     return out
 
 
