@@ -2,7 +2,8 @@
 _target_: topomesh.data.datamodule.MeshDataModule
 res: 64
 limit: null        # use at most this many items (sorted by id; procedural: generate this many)
-remesher: ${remesher}      # the remesher group's settings (distance, eps, device); resolution: data.res
+remesher: ${remesher}      # the remesher group: every setting of it (distance, eps, crossing_iters, ...)
+                           # remeshes the items and keys the cache; its res is replaced by data.res
 cache_dir: ${paths.cache_dir}
 batch_size: 2
 eval_batch_size: 1

@@ -1,4 +1,4 @@
-# Any folder of meshes (obj, ply, stl, off, glb, ...), remeshed once per (file hashes, res, remesher)
+# Any folder of meshes (obj, ply, stl, off, glb, gltf), remeshed once per (file hashes, res, remesher settings)
 # into ${paths.cache_dir}: python train.py data=mesh_folder data.source.root=/path/to/meshes
 defaults:
   - _base

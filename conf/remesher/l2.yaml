@@ -1,4 +1,5 @@
 # Topo-Remesh with the L2 distance (the ablation: dilation rounds convex edges); eps in voxels.
+# Every field but res and device also remeshes the training data and keys its cache (data/_base.yaml).
 _target_: topomesh.remesh.pipeline.Remesher
 res: ${oc.select:data.res,256}  # the data resolution when composed into train.yaml
 distance: l2

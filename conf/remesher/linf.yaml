@@ -1,4 +1,5 @@
 # Topo-Remesh with the paper's L∞ distance (sharp edges and corners); eps in voxels.
+# Every field but res and device also remeshes the training data and keys its cache (data/_base.yaml).
 _target_: topomesh.remesh.pipeline.Remesher
 res: ${oc.select:data.res,256}  # the data resolution when composed into train.yaml
 distance: linf
