@@ -1,0 +1,51 @@
+# @package _global_
+# The shipped Topo-VAE: the default model trained on the corpus (procedural CAD families + pybullet
+# objects; the shared meshes held out) with the progressive curriculum 32 -> 64 -> 128 on one GPU.
+# Resumable: rerun with hydra.run.dir=<run> ckpt_path=last (scripts/gpu/train_corpus.sh does).
+#   python train.py experiment=corpus_vae trainer=gpu remesher.device=cuda
+defaults:
+  - override /data: corpus
+  - override /callbacks: curriculum
+  - override /logger: csv
+
+task_name: corpus_vae
+test: false          # held-out evaluation is its own step (eval.py / scripts/collect_heldout.py)
+
+data:
+  res: 32
+  batch_size: 8
+  samples: 16384
+  eval_points: 4096
+  prepare_workers: 8
+
+model:
+  optimizer:
+    lr: 5.0e-4
+  scheduler:
+    _target_: torch.optim.lr_scheduler.CosineAnnealingLR
+    _partial_: true
+    T_max: ${trainer.max_steps}
+    eta_min: 2.0e-5
+  metrics:
+    points: 20000
+    sharp_points: 4096
+  num_renders: 2
+
+trainer:
+  max_steps: 4500
+  check_val_every_n_epoch: 1
+  limit_val_batches: 16
+  log_every_n_steps: 20
+
+callbacks:
+  teacher_forcing:       # GT topology early, the model's own later (TopoMesh §3.3)
+    schedule: linear
+    start: 1.0
+    end: 0.2
+    decay_start: 500
+    decay_steps: ${trainer.max_steps}
+  progressive_resolution:
+    stages: [[0, 32], [1500, 64], [3000, 128]]
+  model_checkpoint:
+    every_n_train_steps: 100
+    save_top_k: 0
