@@ -2,8 +2,8 @@
 
 Layout of a prepared folder ``OUT``::
 
-    OUT/settings.json        the remesh settings every item was made with
-    OUT/manifest.jsonl       one JSON line per finished item (see ``prepare.prepare_item``)
+    OUT/settings.json        the settings every item was made with (``PrepareSettings.identity``)
+    OUT/manifest.jsonl       one JSON line per finished item (see ``worker.prepare_item``)
     OUT/failures.jsonl       one JSON line per failed attempt: id, source, error, reason, time
     OUT/items/<id>.dmc       the item's DMC record (``topomesh.codec`` container)
     OUT/items/<id>.npz       surface samples of the remeshed mesh: points (P, 3), normals (P, 3)
