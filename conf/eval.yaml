@@ -1,7 +1,9 @@
 # @package _global_
-# Evaluation: python eval.py ckpt_path=<run>/checkpoints/last.ckpt
-# The model and data settings are read from the training run's .hydra/config.yaml next to the
-# checkpoint when it exists (override any of them on the command line); otherwise from these defaults.
+# Evaluation: python eval.py ckpt_path=<run>/checkpoints/last.ckpt [experiment=<the run's experiment>]
+# The model, data and remesher settings are read from the training run's config.yaml next to the
+# checkpoint when it exists (override any of them on the command line; data=<option> replaces the
+# run's data source); otherwise from these defaults. The same groups as train.yaml compose here, so
+# every training experiment evaluates with the same overrides; eval runs none of the callbacks.
 defaults:
   - _self_
   - paths: default
@@ -13,6 +15,7 @@ defaults:
   - latent: gaussian
   - decoder: flexi_decoupled
   - loss: default
+  - callbacks: default
   - trainer: default
   - logger: csv
   - experiment: null

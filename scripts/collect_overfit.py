@@ -20,9 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from topomesh.cli.eval_report import dihedral_histograms, markdown_table, normalised, write_csv
-from topomesh.cli.metrics import load_mesh
 from topomesh.metrics import MetricSettings, edge_angles, evaluate
+from topomesh.report import dihedral_histograms, load_mesh, markdown_table, normalised, write_csv
 
 # paper Table 3 (Dora-bench for the resolution rows; one shape for the loss rows): CD, F1, F1-S, ANC
 PAPER = {("default", 128, "loss"): (0.150, 0.975, 0.991, 0.999), ("render", 128, "loss"): (1.731, 0.776, 0.711, 0.932),

@@ -29,10 +29,10 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from topomesh.cli.eval_report import bar_chart, dihedral_histograms, fmt, markdown_table, nanmean, render_pair
-from topomesh.cli.metrics import MESH_SUFFIXES, load_mesh
 from topomesh.metrics import MetricSettings, edge_angles, evaluate, gt_bbox_transform
+from topomesh.remesh.io import MESH_SUFFIXES
 from topomesh.render import png_bytes
+from topomesh.report import bar_chart, dihedral_histograms, fmt, load_mesh, markdown_table, nanmean, render_pair
 
 METHODS = ("linf", "l2", "mesh2sdf")
 DEVICE = {"linf": "CPU (warp)", "l2": "CPU (warp)", "mesh2sdf": "CPU"}

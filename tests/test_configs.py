@@ -13,7 +13,9 @@ from lightning.pytorch.strategies import DDPStrategy
 from omegaconf import OmegaConf
 
 from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_dir is a fixture)
-from topomesh.cli.train import CONF_DIR, ConfigError, check_config, instantiate_list
+from topomesh.callbacks import GTGuidedPruning, ProgressiveResolution, TeacherForcing
+from topomesh.cli.common import CONF_DIR, ConfigError, build, check_config, instantiate_list
+from topomesh.cli.eval import eval_config
 from topomesh.data.datamodule import MeshDataModule
 from topomesh.data.sources import DataSourceError, MeshFolderSource, PreparedSource, ProceduralSource
 from topomesh.lit import TopoVAE
@@ -133,18 +135,25 @@ def test_trainer_options_instantiate(tmp_path, trainer):
         assert t.world_size == 1
 
 
-GPU_EXPERIMENTS = {"overfit"}  # full-resolution runs (paper Table 3); the others run on a CPU
+GPU_EXPERIMENTS = {"overfit", "corpus_vae"}  # paper-scale runs (Table 3, the shipped model); the others: CPU
+
+
+def meshes_override(tmp_path: Path, request, experiment: str) -> list[str]:
+    """``paths.meshes_dir=<the shared meshes>`` for an experiment whose data reads them in place (skips
+    where they are absent), else nothing."""
+    cfg = compose_cfg("train", tmp_path, [f"experiment={experiment}"])
+    if "paths.meshes_dir" not in OmegaConf.to_yaml(cfg.data):
+        return []
+    return [f"paths.meshes_dir={request.getfixturevalue('shared_meshes')}"]
 
 
 @pytest.mark.parametrize("experiment", options("experiment"))
 def test_experiments_compose_and_instantiate(tmp_path, request, experiment):
-    extra = []
-    if experiment == "overfit":  # reads the real meshes in place
-        extra = [f"paths.meshes_dir={request.getfixturevalue('shared_meshes')}"]
+    extra = meshes_override(tmp_path, request, experiment)
     cfg = compose_cfg("train", tmp_path, [f"experiment={experiment}", *extra])
     check_config(cfg)
     if experiment in GPU_EXPERIMENTS:
-        assert cfg.trainer.accelerator == "auto" and cfg.data.res == 128
+        assert cfg.trainer.accelerator == "auto" and cfg.data.res == (128 if experiment == "overfit" else 32)
     else:
         assert cfg.trainer.accelerator == "cpu" and cfg.trainer.max_steps <= 500
     model = hydra.utils.instantiate(cfg.model)
@@ -152,6 +161,27 @@ def test_experiments_compose_and_instantiate(tmp_path, request, experiment):
     assert model.net.res == dm.res == cfg.data.res
     if experiment == "smoke":
         assert cfg.data.res == 16 and sum(p.numel() for p in model.parameters()) < 100_000
+
+
+@pytest.mark.parametrize("experiment", options("experiment"))
+def test_every_experiment_evaluates_with_its_training_overrides(tmp_path, request, experiment):
+    """python eval.py experiment=<e> ckpt_path=...: eval.yaml composes with every training experiment and
+    eval builds what it composes, with the experiment's data and model settings (no run config here)."""
+    extra = meshes_override(tmp_path, request, experiment)
+    ckpt = tmp_path / "elsewhere" / "checkpoints" / "last.ckpt"  # no run config beside it: eval's own settings
+    ckpt.parent.mkdir(parents=True)
+    ckpt.write_bytes(b"")
+    overrides = [f"experiment={experiment}", f"ckpt_path={ckpt}", *extra]
+    cfg = eval_config(compose_cfg("eval", tmp_path, overrides), overrides)
+    train = compose_cfg("train", tmp_path, [f"experiment={experiment}", *extra])
+    for section in ("data", "model", "remesher"):
+        assert OmegaConf.to_container(cfg[section], resolve=True) == OmegaConf.to_container(train[section],
+                                                                                             resolve=True), section
+    dm, model, trainer = build(cfg)
+    assert isinstance(dm, MeshDataModule) and isinstance(model, TopoVAE) and isinstance(trainer, L.Trainer)
+    assert model.net.res == dm.res == train.data.res
+    # the training curriculum is not built for a test run
+    assert not any(isinstance(c, (TeacherForcing, GTGuidedPruning, ProgressiveResolution)) for c in trainer.callbacks)
 
 
 @pytest.mark.parametrize(("name", "extra"), [("train", []), ("train", ["debug=fdr"]), ("eval", [])])

@@ -14,7 +14,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 
 from tests.lit.cfg import path_overrides
-from topomesh.cli.train import CONF_DIR, check_config
+from topomesh.cli.common import CONF_DIR, check_config
 
 REPO = Path(__file__).resolve().parents[1]
 SWEEPS = sorted(p.stem for p in (REPO / "conf" / "sweep").glob("*.yaml"))

@@ -93,6 +93,32 @@ def test_test_from_saved_checkpoint_returns_the_metrics(smoke_run, tmp_path, cac
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["test/f1"] == pytest.approx(out["test/f1"])
 
 
+def test_eval_with_the_training_experiment_reproduces_the_test_metrics(smoke_run, tmp_path, cache_dir):  # noqa: F811
+    """python eval.py experiment=smoke ckpt_path=<a smoke run>: the overrides it trained with evaluate too."""
+    run, metrics, _ = smoke_run
+    overrides = ["experiment=smoke", f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", *QUIET]
+    out = run_eval(compose_cfg("eval", tmp_path, overrides, cache=cache_dir), overrides)
+    for k in METRICS:
+        assert out[f"test/{k}"] == pytest.approx(metrics[f"test/{k}"], rel=1e-5, abs=1e-7)
+
+
+def test_eval_on_a_mesh_folder_of_a_run_trained_on_procedural_shapes(smoke_run, tmp_path, cache_dir):  # noqa: F811
+    """data=mesh_folder replaces the run's procedural source; the run's model and resolution stay."""
+    from topomesh.data.procedural import write_cad_shapes
+
+    run, _, _ = smoke_run
+    folder = tmp_path / "meshes"
+    folder.mkdir()
+    write_cad_shapes(folder, 2, seed=11)
+    overrides = [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", "data=mesh_folder", f"data.source.root={folder}",
+                 "data.limit=null", "data.num_test=2", *QUIET]
+    out = run_eval(compose_cfg("eval", tmp_path, overrides, cache=cache_dir), overrides)
+    assert all(math.isfinite(out[f"test/{k}"]) for k in ("cd", "f1", "anc"))
+    names = {p.stem for p in (tmp_path / "run" / "test" / "gt").glob("*.obj")}
+    assert names == {p.stem for p in folder.iterdir()}, names  # the folder's meshes, not procedural items
+    assert len(list((cache_dir / "prepared").glob("folder-meshes-r16-*"))) >= 1  # remeshed at the run's res 16
+
+
 @pytest.mark.parametrize("ckpt_step", [3, 4])  # the end of epoch 0, and mid-epoch 1
 def test_resume_continues_at_the_same_step_with_the_same_loss(tmp_path, cache_dir, ckpt_step):  # noqa: F811
     common = ["experiment=smoke", *QUIET, "test=false", "trainer.max_steps=8", "data.repeat=1",
@@ -131,7 +157,7 @@ def test_eval_cli_reads_the_run_config_and_applies_overrides(smoke_run, tmp_path
     assert m["test/cd"] != pytest.approx(metrics["test/cd"], rel=1e-9)  # fewer metric samples: other numbers
     assert (out / "test" / "report" / "report.md").is_file()
     r = _cli([f"ckpt_path={tmp_path / 'none.ckpt'}", f"hydra.run.dir={out}"], tmp_path, cache_dir, script="eval.py")
-    assert r.returncode == 2 and "topomesh-eval-model: error: ckpt_path: checkpoint not found" in r.stderr
+    assert r.returncode == 2 and "topomesh-evaluate: error: ckpt_path: checkpoint not found" in r.stderr
 
 
 def test_cli_rejects_bad_config_with_a_clear_message(tmp_path, cache_dir):  # noqa: F811

@@ -31,7 +31,7 @@ def build_decoder(overrides: list[str]):
     from hydra import compose, initialize_config_dir
     from hydra.utils import instantiate
 
-    from topomesh.cli.train import CONF_DIR
+    from topomesh.cli.common import CONF_DIR
 
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         cfg = compose(config_name="train", overrides=[f"paths.root_dir={REPO}", *overrides])

@@ -29,7 +29,7 @@ def worker(a) -> dict:
     from hydra import compose, initialize_config_dir
     from hydra.utils import instantiate
 
-    from topomesh.cli.train import CONF_DIR
+    from topomesh.cli.common import CONF_DIR
 
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)

@@ -7,7 +7,7 @@ import pytest
 
 from tests.lit.cfg import compose_cfg
 from topomesh.callbacks import GTGuidedPruning, ProgressiveResolution, TeacherForcing
-from topomesh.cli.train import ConfigError, check_config, instantiate_list
+from topomesh.cli.common import ConfigError, check_config, instantiate_list
 
 
 def _types(cfg):

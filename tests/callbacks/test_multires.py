@@ -8,8 +8,9 @@ import math
 import pytest
 
 from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_dir is a fixture)
+from topomesh.cli.common import ConfigError
 from topomesh.cli.eval import run_eval
-from topomesh.cli.train import ConfigError, run_train
+from topomesh.cli.train import run_train
 
 
 def test_curriculum_run_is_tested_at_every_trained_resolution(tmp_path, cache_dir):  # noqa: F811

@@ -9,7 +9,7 @@ import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 
-from topomesh.cli.train import CONF_DIR
+from topomesh.cli.common import CONF_DIR
 
 
 def path_overrides(tmp: Path, cache: Path | None = None) -> list[str]:

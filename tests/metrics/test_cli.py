@@ -1,4 +1,4 @@
-"""topomesh-metrics JSON output and topomesh-eval report files and errors."""
+"""topomesh-metrics JSON output and topomesh-report report files and errors."""
 
 import csv
 import json
@@ -6,7 +6,8 @@ import json
 import pytest
 import trimesh
 
-from topomesh.cli import eval_report, metrics
+from topomesh import report as report_lib
+from topomesh.cli import metrics, report
 
 
 def _write(folder, name, mesh):
@@ -41,7 +42,7 @@ def test_metrics_missing_file_is_a_clear_error(tmp_path, capsys):
     assert "no such mesh file" in capsys.readouterr().err
 
 
-def test_eval_report_writes_csv_markdown_and_pictures(tmp_path):
+def test_report_writes_csv_markdown_and_pictures(tmp_path):
     pred, gt = tmp_path / "pred", tmp_path / "gt"
     _write(gt, "cube.obj", trimesh.creation.box())
     _write(gt, "ball.obj", trimesh.creation.icosphere(2))
@@ -50,7 +51,7 @@ def test_eval_report_writes_csv_markdown_and_pictures(tmp_path):
     _write(pred, "cube.stl", shifted)
     _write(pred, "ball.ply", trimesh.creation.icosphere(2))
     out = tmp_path / "report"
-    assert eval_report.main([str(pred), str(gt), "--out", str(out), "--points", "3000", "--sharp-points", "500",
+    assert report.main([str(pred), str(gt), "--out", str(out), "--points", "3000", "--sharp-points", "500",
                              "--worst", "1", "--render-size", "48"]) == 0
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert {r["mesh"] for r in rows} == {"ball", "cube"}
@@ -63,21 +64,21 @@ def test_eval_report_writes_csv_markdown_and_pictures(tmp_path):
         assert (out / png).read_bytes()[:4] == b"\x89PNG"
 
 
-def test_eval_report_input_errors(tmp_path, capsys):
+def test_report_input_errors(tmp_path, capsys):
     pred, gt = tmp_path / "pred", tmp_path / "gt"
-    assert eval_report.main([str(pred), str(gt), "--out", str(tmp_path / "r")]) == 2
+    assert report.main([str(pred), str(gt), "--out", str(tmp_path / "r")]) == 2
     assert "prediction directory not found" in capsys.readouterr().err
     _write(gt, "a.obj", trimesh.creation.box())
     _write(pred, "b.obj", trimesh.creation.box())
-    assert eval_report.main([str(pred), str(gt), "--out", str(tmp_path / "r")]) == 2
+    assert report.main([str(pred), str(gt), "--out", str(tmp_path / "r")]) == 2
     err = capsys.readouterr().err
     assert "predictions without ground truth: b" in err and "ground truths without prediction: a" in err
     _write(pred, "a.obj", trimesh.creation.box())
-    pairs = eval_report.pair_files(pred, gt, skip_unmatched=True)
+    pairs = report_lib.pair_files(pred, gt, skip_unmatched=True)
     assert [p[0] for p in pairs] == ["a"]
     _write(pred, "a.stl", trimesh.creation.box())
-    with pytest.raises(eval_report.ReportError, match="share the stem"):
-        eval_report.pair_files(pred, gt)
+    with pytest.raises(report_lib.ReportError, match="share the stem"):
+        report_lib.pair_files(pred, gt)
 
 
 def test_empty_prediction_scores_worst_values_instead_of_failing(tmp_path, capsys):
@@ -87,6 +88,6 @@ def test_empty_prediction_scores_worst_values_instead_of_failing(tmp_path, capsy
     assert metrics.main([str(tmp_path / "pred" / "a.obj"), str(gt), "--json", "--points", "2000"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["f1"] == 0 and out["anc"] == 0 and out["cd"] > 1
-    assert eval_report.main([str(tmp_path / "pred"), str(tmp_path / "gt"), "--out", str(tmp_path / "rep"),
+    assert report.main([str(tmp_path / "pred"), str(tmp_path / "gt"), "--out", str(tmp_path / "rep"),
                              "--points", "2000"]) == 0
     assert (tmp_path / "rep" / "report.md").exists()

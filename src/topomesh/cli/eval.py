@@ -1,41 +1,52 @@
-"""``topomesh-eval-model`` / ``python eval.py ckpt_path=...``: test a trained Topo-VAE checkpoint.
+"""``topomesh-evaluate`` / ``python eval.py ckpt_path=...``: test a trained Topo-VAE checkpoint.
 
     python eval.py ckpt_path=outputs/demo/<run>/checkpoints/last.ckpt
+    python eval.py experiment=smoke ckpt_path=<a smoke run>/checkpoints/last.ckpt
     python eval.py ckpt_path=... data=mesh_folder data.source.root=/my/meshes data.holdout=false
 
-The model, data and remesher settings come from the training run's saved config (``<run>/config.yaml``
-or ``<run>/.hydra/config.yaml``, the run folder being the checkpoint's grandparent) when
-``use_train_config`` is true and the file exists; ``data.*``, ``model.*`` and ``remesher.*`` overrides
-on this command line still apply on top. Runs ``trainer.test`` from the checkpoint and writes
-``<out>/metrics.json`` and the evaluation report ``<out>/test/report/report.md`` (renders, bar charts,
-per-mesh CSV). ``eval_resolutions=[32,64]`` (or ``trained``: every stage of the run's progressive
-schedule) also tests the same weights at those resolutions (``test_res<r>/*``).
+The model, data and remesher settings (and the seed) come from the training run's saved config
+(``<run>/config.yaml`` or ``<run>/.hydra/config.yaml``, the run folder being the checkpoint's
+grandparent) when ``use_train_config`` is true and the file exists. This command line still applies on
+top: its ``key=value`` overrides of those sections, a ``remesher=<option>`` (this command's remesher),
+and a ``data=<option>`` (or ``data/source=<option>``), which replaces the run's data source by the
+option's while the run's other data settings (resolution, samples, ...) stay. The model comes from the
+checkpoint, so picking a model part (``decoder=...`` etc.) is an error; override single keys instead.
+
+Runs ``trainer.test`` from the checkpoint (no training callbacks) and writes ``<out>/metrics.json``
+and the evaluation report ``<out>/test/report/report.md`` (renders, bar charts, per-mesh CSV).
+``eval_resolutions=[32,64]`` (or ``trained``: every stage of the run's progressive schedule) also
+tests the same weights at those resolutions (``test_res<r>/*``).
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 from pathlib import Path
 
 import hydra
-from omegaconf import DictConfig, OmegaConf, open_dict
+from omegaconf import DictConfig, ListConfig, OmegaConf, open_dict
 
-from topomesh.cli.train import (
+from topomesh.cli.common import (
     CONF_DIR,
     ConfigError,
-    _errors,
     build,
     check_eval_resolutions,
+    evaluate_at_resolutions,
     fail,
     output_dir,
     scalars,
-    test_at_resolutions,
+    user_errors,
     write_report,
 )
 
 log = logging.getLogger("topomesh.eval")
+# the sections of the config that the training run's saved config supplies
 TRAIN_SECTIONS = ("model", "data", "remesher", "seed")
+# config groups that fill model.*: the checkpoint's weights belong to the run's choice
+MODEL_GROUPS = ("model", "encoder", "latent", "decoder", "loss")
+SOURCE_GROUPS = ("data", "data/source")
 
 
 def train_config_of(ckpt: Path) -> Path | None:
@@ -47,27 +58,72 @@ def train_config_of(ckpt: Path) -> Path | None:
     return None
 
 
+def split_overrides(overrides: list[str]) -> tuple[set[str], list[str]]:
+    """(config groups picked, e.g. {"data", "experiment"}; the other overrides, as written) of Hydra's
+    command-line overrides. A key is a group when ``conf/`` has a folder of that name."""
+    groups, values = set(), []
+    for o in overrides:
+        key = o.split("=", 1)[0].lstrip("+~").split("@", 1)[0]
+        if "." not in key and (Path(CONF_DIR) / key).is_dir():
+            groups.add(key)
+        else:
+            values.append(o)
+    return groups, values
+
+
+def _raw(cfg: DictConfig, key: str):
+    """The value at dotted ``key`` as composed, interpolations left unresolved."""
+    parent_key, _, leaf = key.rpartition(".")
+    parent = OmegaConf.select(cfg, parent_key) if parent_key else cfg
+    container = OmegaConf.to_container(parent, resolve=False)
+    return container[int(leaf)] if isinstance(parent, ListConfig) else container[leaf]
+
+
+def _delete(cfg: DictConfig, key: str) -> None:
+    parent_key, _, leaf = key.rpartition(".")
+    parent = OmegaConf.select(cfg, parent_key) if parent_key else cfg
+    if parent is not None and leaf in parent:
+        with open_dict(parent):
+            parent.pop(leaf)
+
+
 def apply_train_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
-    """Replace the model / data / remesher sections by the training run's, then re-apply the
-    command-line overrides of those sections."""
+    """``cfg`` with the model / data / remesher sections (and the seed) of the training run, then this
+    command's picks on top: its ``key=value`` overrides of those sections (the values as Hydra
+    composed them), ``remesher=<option>`` (this command's section) and ``data=<option>`` (this
+    command's ``data.source`` replaces the run's; the run's other data settings stay)."""
     path = train_config_of(Path(str(cfg.ckpt_path)))
     if path is None:
         log.warning("no training config beside %s: using this command's model and data settings", cfg.ckpt_path)
         return cfg
+    groups, values = split_overrides(overrides)
+    picked = sorted(g for g in groups if g in MODEL_GROUPS)
+    if picked:
+        raise ConfigError(f"{', '.join(f'{g}=...' for g in picked)}: the model comes from the training run "
+                          f"({path}); override single keys (e.g. model.metrics.points=...) or pass "
+                          f"use_train_config=false to build the model from this command's config")
     train = OmegaConf.load(path)
+    composed = copy.deepcopy(cfg)  # the values as composed, before the run's replace them
     with open_dict(cfg):
         for key in TRAIN_SECTIONS:
-            if key in train:
-                cfg[key] = train[key]
-        mine = [o for o in overrides if o.split("=", 1)[0].lstrip("+~").split(".")[0] in TRAIN_SECTIONS
-                and "=" in o and "." in o.split("=", 1)[0]]
-        if mine:
-            cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([o.lstrip("+") for o in mine]))
+            if key not in train or (key in groups and key != "data"):
+                continue  # a group picked on this command line (remesher=...) keeps this command's section
+            cfg[key] = train[key]
+            if key == "data" and groups & set(SOURCE_GROUPS):
+                cfg.data.source = composed.data.source  # another kind of source: replaced, never merged
+        for o in values:
+            key = o.split("=", 1)[0].lstrip("+~")
+            if key.split(".", 1)[0] not in TRAIN_SECTIONS:
+                continue
+            if o.startswith("~"):
+                _delete(cfg, key)
+            else:
+                OmegaConf.update(cfg, key, _raw(composed, key), merge=False)
     log.info("model and data settings from %s", path)
     return cfg
 
 
-def eval_resolutions(cfg: DictConfig, ckpt: Path) -> list[int]:
+def checkpoint_eval_resolutions(cfg: DictConfig, ckpt: Path) -> list[int]:
     """``eval_resolutions`` as a list; "trained": the stages of the training run's
     ``callbacks.progressive_resolution`` (else its ``data.res``); [] when null."""
     want = cfg.get("eval_resolutions")
@@ -84,21 +140,35 @@ def eval_resolutions(cfg: DictConfig, ckpt: Path) -> list[int]:
     return [int(OmegaConf.select(train, "data.res"))]
 
 
+def eval_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
+    """The config that evaluating ``cfg.ckpt_path`` runs: the training run's settings applied (when
+    ``use_train_config``), ``eval_resolutions`` resolved to a list of resolutions (or null), and no
+    callbacks (they act on training steps; a training experiment's callback settings compose here so
+    that every experiment evaluates with the overrides it trained with)."""
+    ress = checkpoint_eval_resolutions(cfg, Path(str(cfg.ckpt_path)))
+    if cfg.get("use_train_config", True):
+        cfg = apply_train_config(cfg, overrides)
+    with open_dict(cfg):
+        cfg.eval_resolutions = ress or None
+        cfg.callbacks = None
+    return cfg
+
+
 def run_eval(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, float]:
-    """Test ``cfg.ckpt_path``; returns the ``test/*`` metrics and writes metrics.json and the report."""
+    """Test ``cfg.ckpt_path``; returns the ``test/*`` metrics and writes metrics.json and the report.
+    ``overrides``: this command line's Hydra overrides (see :func:`apply_train_config`)."""
     ckpt = Path(str(cfg.ckpt_path))
     if not ckpt.is_file():
         raise ConfigError(f"ckpt_path: checkpoint not found: {ckpt}")
-    if cfg.get("use_train_config", True):
-        cfg = apply_train_config(cfg, overrides or [])
+    cfg = eval_config(cfg, overrides or [])
     out = output_dir(cfg)
     OmegaConf.save(cfg, out / "config.yaml")
     datamodule, model, trainer = build(cfg)
     metrics: dict[str, float] = {}
-    ress = eval_resolutions(cfg, ckpt)
     for r in trainer.test(model, datamodule=datamodule, ckpt_path=str(ckpt)):
         metrics.update(scalars(r))
-    metrics.update(test_at_resolutions(cfg, datamodule, model, trainer, ress))  # weights loaded above
+    # the weights were loaded by the test above
+    metrics.update(evaluate_at_resolutions(datamodule, model, trainer, list(cfg.eval_resolutions or [])))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
     report = write_report(Path(trainer.default_root_dir), cfg.model, worst=int(cfg.get("report_worst", 4)))
     if report is not None:
@@ -108,13 +178,13 @@ def run_eval(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, f
 
 @hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="eval")
 def main(cfg: DictConfig) -> None:
-    """Console entry point (``topomesh-eval-model``)."""
+    """Console entry point (``topomesh-evaluate``)."""
     from hydra.core.hydra_config import HydraConfig
 
     try:
         run_eval(cfg, list(HydraConfig.get().overrides.task))
-    except _errors() as exc:
-        fail("topomesh-eval-model", exc)
+    except user_errors() as exc:
+        fail("topomesh-evaluate", exc)
 
 
 if __name__ == "__main__":

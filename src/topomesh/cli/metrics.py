@@ -14,47 +14,11 @@ import json
 import math
 import sys
 import time
-from pathlib import Path
 
-import numpy as np
 import torch
 
 from topomesh.metrics import MetricSettings, evaluate
-
-MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
-
-
-def load_mesh(path: str | Path, allow_empty: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-    """(verts (V, 3) float64, faces (F, 3) int64) of a mesh file, via topomesh.remesh.io when present, else
-    trimesh (scenes are concatenated; no processing, the metrics weld seams themselves).
-
-    ``allow_empty``: a file without triangles (a model that predicted nothing) gives an empty mesh, which
-    the metrics score with their documented worst values, instead of an error."""
-    p = Path(path)
-    if not p.is_file():
-        raise FileNotFoundError(f"no such mesh file: {p}")
-    try:
-        from topomesh.remesh.io import MeshInputError
-        from topomesh.remesh.io import load_mesh as remesh_load
-    except ImportError:
-        remesh_load = None
-    if remesh_load is not None:
-        try:
-            v, f = remesh_load(p)
-        except MeshInputError as exc:
-            if allow_empty and ("no triangles" in str(exc) or "empty file" in str(exc)):
-                return torch.zeros((0, 3), dtype=torch.float64), torch.zeros((0, 3), dtype=torch.int64)
-            raise
-    else:
-        import trimesh
-
-        m = trimesh.load(p, force="mesh", process=False)
-        if not isinstance(m, trimesh.Trimesh):
-            raise ValueError(f"{p}: not a triangle mesh")
-        v, f = m.vertices, m.faces
-    v = torch.as_tensor(np.asarray(v), dtype=torch.float64)
-    f = torch.as_tensor(np.asarray(f), dtype=torch.int64).reshape(-1, 3)
-    return v, f
+from topomesh.report import load_mesh
 
 
 def json_safe(d: dict) -> dict:
@@ -62,11 +26,8 @@ def json_safe(d: dict) -> dict:
     return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
 
 
-def parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="topomesh-metrics", description=__doc__.split("\n\n")[0])
-    ap.add_argument("pred", help="predicted mesh (obj/ply/stl/off/glb)")
-    ap.add_argument("gt", help="ground-truth mesh")
-    ap.add_argument("--json", action="store_true", help="print one JSON object")
+def add_metric_options(ap: argparse.ArgumentParser) -> None:
+    """The metric settings' options (shared with ``topomesh-report``)."""
     d = MetricSettings()
     ap.add_argument("--points", type=int, default=d.points, help="surface samples per mesh (default %(default)s)")
     ap.add_argument("--tau", type=float, default=d.tau, help="F1 threshold in the [-1,1] frame (default %(default)s)")
@@ -75,6 +36,14 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--sharp-points", type=int, default=d.sharp_points)
     ap.add_argument("--no-normalize", action="store_true", help="evaluate in input coordinates")
     ap.add_argument("--device", default="cpu", help="torch device (cpu: cKDTree; cuda: chunked torch)")
+
+
+def parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="topomesh-metrics", description=__doc__.split("\n\n")[0])
+    ap.add_argument("pred", help="predicted mesh (obj/ply/stl/off/glb)")
+    ap.add_argument("gt", help="ground-truth mesh")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    add_metric_options(ap)
     return ap
 
 

@@ -1,0 +1,208 @@
+"""What ``topomesh-train`` and ``topomesh-evaluate`` share: the config folder, the checks of a composed
+config, building (data module, model, trainer) from it, the multi-resolution test, the evaluation
+report of a run and the one-paragraph error exit.
+
+The config folder is ``$TOPOMESH_CONF_DIR`` if set, else ``conf/`` of the source checkout (the
+package is installed editable from the repository root), else ``./conf``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+from pathlib import Path
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import MissingMandatoryValue
+
+from topomesh.utils.resolution import MIN_RESOLUTION, check_resolution, is_power_of_two
+
+log = logging.getLogger("topomesh.cli")
+
+
+def conf_dir() -> Path:
+    """The Hydra config folder: ``$TOPOMESH_CONF_DIR``, else the checkout's ``conf/`` (editable
+    install), else ``./conf`` (a non-editable install run from a copy of the repository)."""
+    env = os.environ.get("TOPOMESH_CONF_DIR")
+    if env:
+        return Path(env).resolve()
+    repo = Path(__file__).resolve().parents[3] / "conf"
+    if (repo / "train.yaml").is_file() or not (Path.cwd() / "conf" / "train.yaml").is_file():
+        return repo
+    return (Path.cwd() / "conf").resolve()
+
+
+CONF_DIR = str(conf_dir())
+
+
+class ConfigError(ValueError):
+    """A composed config that cannot run; the message names the key and the fix."""
+
+
+def check_eval_resolutions(want) -> None:
+    """``eval_resolutions`` is null, "trained" or a list of powers of two >= 8."""
+    if want is None or want == "trained":
+        return
+    ok = not isinstance(want, str) and hasattr(want, "__iter__")
+    if not ok or not all(is_power_of_two(r) and r >= MIN_RESOLUTION for r in want):
+        raise ConfigError(f"eval_resolutions must be null, \"trained\" or a list of powers of two >= 8, got {want}")
+
+
+def check_config(cfg: DictConfig) -> None:
+    """Fail fast, before anything heavy is built, on the mistakes that would fail late."""
+    try:
+        res = cfg.data.res
+        check_resolution(res, "data.res", error=ConfigError)
+        model = cfg.model
+        for part in ("encoder", "latent", "decoder"):
+            if part not in model or model[part] is None:
+                raise ConfigError(f"model.{part} is missing: choose one with {part}=<option>")
+        n_down = len(model.encoder.channels) - 1
+        n_up = len(model.decoder.channels) - 1
+        if n_down != n_up:
+            raise ConfigError(f"the encoder downsamples {n_down} times (model.encoder.channels has {n_down + 1} "
+                              f"entries) but the decoder upsamples {n_up} times (model.decoder.channels); they "
+                              f"must match so that the output comes back at data.res")
+        if res >> n_down < 2:
+            raise ConfigError(f"data.res={res} is too small for {n_down} downsamplings (latent res < 2)")
+        ratio = model.get("teacher_forcing_ratio", 1.0)
+        if not 0.0 <= float(ratio) <= 1.0:
+            raise ConfigError(f"model.teacher_forcing_ratio must be in [0, 1], got {ratio}")
+        src = cfg.data.get("source")
+        if src is not None and "root" in list(src.keys()):
+            if OmegaConf.is_missing(src, "root"):
+                raise ConfigError("missing mandatory value data.source.root: set it on the command line "
+                                  "(data.source.root=...)")
+            root = Path(str(src.root)).expanduser()
+            if not root.is_dir():
+                raise ConfigError(f"data.source.root: folder not found: {root}")
+        check_eval_resolutions(cfg.get("eval_resolutions"))
+        cbs = cfg.get("callbacks") or {}
+        # the curriculum callbacks own the training switches: a fixed model value beside them would be ignored
+        if cbs.get("teacher_forcing") is not None and float(ratio) != 1.0:
+            raise ConfigError(f"model.teacher_forcing_ratio={ratio} would be overridden by callbacks.teacher_forcing; "
+                              f"set callbacks.teacher_forcing.schedule (always / linear / off) or "
+                              f"callbacks.teacher_forcing=null")
+        if cbs.get("gt_guided_pruning") is not None and not model.get("gt_pruning", True):
+            raise ConfigError("model.gt_pruning=false would be overridden by callbacks.gt_guided_pruning; set "
+                              "callbacks.gt_guided_pruning=null to train with the model's own pruning heads")
+        ckpt = cfg.get("ckpt_path")
+        if ckpt not in (None, "last") and not Path(str(ckpt)).is_file():
+            raise ConfigError(f"ckpt_path: checkpoint not found: {ckpt}")
+    except MissingMandatoryValue as exc:
+        raise ConfigError(f"missing mandatory value {exc.full_key}: set it on the command line "
+                          f"({exc.full_key}=...)") from exc
+
+
+def instantiate_list(cfg: DictConfig | None, what: str) -> list:
+    """Instantiate every non-null ``_target_`` entry of a dict-of-named-configs group."""
+    out = []
+    if not cfg:
+        return out
+    if not isinstance(cfg, DictConfig):
+        raise ConfigError(f"{what} config must be a mapping of named entries")
+    for name, conf in cfg.items():
+        if conf is None:
+            continue
+        if not isinstance(conf, DictConfig) or "_target_" not in conf:
+            raise ConfigError(f"{what}.{name} needs a _target_")
+        out.append(hydra.utils.instantiate(conf))
+    return out
+
+
+def build(cfg: DictConfig, extra_callbacks: list | None = None):
+    """(datamodule, model, trainer) from a config, checked first; the trainer gets the callbacks of
+    ``cfg.callbacks`` (none when it is null) and ``extra_callbacks``."""
+    import lightning as L
+    import torch
+
+    check_config(cfg)
+    if cfg.get("torch_threads"):
+        torch.set_num_threads(int(cfg.torch_threads))
+    L.seed_everything(cfg.seed, workers=True)
+    log.info("data: %s", cfg.data.source.get("_target_", "?"))
+    datamodule = hydra.utils.instantiate(cfg.data)
+    model = hydra.utils.instantiate(cfg.model)
+    callbacks = instantiate_list(cfg.get("callbacks"), "callbacks") + list(extra_callbacks or [])
+    loggers = instantiate_list(cfg.get("logger"), "logger")
+    trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)
+    for lg in loggers:
+        lg.log_hyperparams(OmegaConf.to_container(cfg, resolve=True, throw_on_missing=False))
+    return datamodule, model, trainer
+
+
+def output_dir(cfg: DictConfig) -> Path:
+    """``paths.output_dir``, created."""
+    out = Path(cfg.paths.output_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+def scalars(metrics: dict) -> dict[str, float]:
+    return {k: float(v) for k, v in metrics.items()}
+
+
+def write_report(root: Path, model_cfg: DictConfig, worst: int = 4) -> Path | None:
+    """The evaluation report (``root/test/report/report.md``) of the test meshes the module exported
+    under ``root/test/{pred,gt}``, with the model's metric settings; None when nothing was exported."""
+    from topomesh.metrics import MetricSettings
+    from topomesh.report import build_report
+
+    pred, gt = root / "test" / "pred", root / "test" / "gt"
+    if not pred.is_dir():
+        return None
+    settings = MetricSettings(**OmegaConf.to_container(model_cfg.get("metrics") or {}, resolve=True))
+    return build_report(pred, gt, root / "test" / "report", settings, worst=worst, progress=False)
+
+
+def eval_resolutions(cfg: DictConfig, trainer) -> list[int]:
+    """The resolutions of the multi-resolution test: ``eval_resolutions`` as a list, or "trained" (every
+    stage of the trainer's ``ProgressiveResolution`` callback, else ``data.res``); [] when null."""
+    from topomesh.callbacks import ProgressiveResolution
+
+    want = cfg.get("eval_resolutions")
+    if want is None:
+        return []
+    if want == "trained":
+        for cb in trainer.callbacks:
+            if isinstance(cb, ProgressiveResolution):
+                return cb.resolutions
+        return [int(cfg.data.res)]
+    check_eval_resolutions(want)
+    return [int(r) for r in want]
+
+
+def evaluate_at_resolutions(datamodule, model, trainer, ress: list[int]) -> dict[str, float]:
+    """Test the model's current weights at each resolution of ``ress``: metrics ``test_res<r>/<metric>``
+    and the exported meshes under ``<run>/test_res<r>`` (the same weights decode at every resolution).
+    The data module and the model are back at their own resolution and test prefix afterwards."""
+    out: dict[str, float] = {}
+    if not ress:
+        return out
+    final = datamodule.res
+    for r in ress:
+        datamodule.set_resolution(r)
+        model.test_prefix = f"test_res{r}"
+        for res in trainer.test(model, datamodule=datamodule):
+            out.update(scalars(res))
+    model.test_prefix = "test"
+    datamodule.set_resolution(final)
+    return out
+
+
+def user_errors() -> tuple[type[BaseException], ...]:
+    """The exceptions that mean bad input or a bad config (not a bug): the entry points print them as one
+    paragraph with :func:`fail` instead of a traceback."""
+    from hydra.errors import InstantiationException
+
+    from topomesh.data.sources import DataSourceError
+
+    return (ConfigError, DataSourceError, MissingMandatoryValue, InstantiationException, FileNotFoundError)
+
+
+def fail(prog: str, exc: BaseException) -> None:
+    """Print a one-paragraph error (no traceback) and exit with status 2."""
+    print(f"{prog}: error: {exc}", file=sys.stderr)
+    raise SystemExit(2) from exc
