@@ -132,8 +132,7 @@ class PrepareSettings:
         if unknown:
             raise ValueError(f"prepared with remesher settings {unknown} that this version's Remesher does not "
                              f"have (it has {list(output_fields())}): prepare the folder again")
-        distance = remesh.pop("distance", "linf")
-        eps = remesh.pop("eps", None)
+        distance, eps = remesh.pop("distance", cls.distance), remesh.pop("eps", None)
         return cls(res=d["res"], distance=distance, eps=eps, samples=d["samples"], device=device, seed=d["seed"],
                    remesh_options=remesh)
 
