@@ -65,6 +65,53 @@ def test_conv_gradcheck_and_cache():
     assert x.neighbour_index(3) is x.replace(x.feats * 2).neighbour_index(3)  # shared per voxel set
 
 
+@pytest.mark.parametrize("chunk", [None, 40])
+def test_gather_gemm_conv_equals_per_offset_conv(device, chunk):
+    x = random_sparse((30, 25), res=5, channels=3, dtype=torch.float64, device=device)
+    conv = SparseConv3d(3, 4).double().to(device)
+    conv.chunk_elements = chunk  # 40 values: one row per chunk
+    w = torch.randn(x.num_voxels, 4, dtype=torch.float64, device=device)
+    outs = []
+    for impl in ("per_offset", "gather_gemm"):
+        conv.impl = impl
+        conv.zero_grad()
+        f = x.feats.clone().requires_grad_(True)
+        y = conv(x.replace(f)).feats
+        (y * w).sum().backward()
+        outs.append((y.detach(), f.grad, conv.weight.grad, conv.bias.grad))
+    for a, b in zip(*outs, strict=True):
+        torch.testing.assert_close(b, a, atol=1e-12, rtol=1e-10)
+
+
+def test_gather_gemm_gradcheck_and_impl_switch():
+    from topomesh.models.sparse.conv import _GatherGemm, set_sparse_conv_impl
+
+    x = random_sparse((7, 5), res=3, channels=2, dtype=torch.float64)
+    index = x.neighbour_gather_index(3)
+    g = torch.Generator().manual_seed(7)
+    args = (x.feats.clone().requires_grad_(True), torch.randn(27 * 2, 3, generator=g, dtype=torch.float64,
+                                                               requires_grad=True),
+            torch.randn(3, generator=g, dtype=torch.float64, requires_grad=True))
+    for chunk in (1 << 20, 60):
+        assert torch.autograd.gradcheck(lambda f, w, b, c=chunk: _GatherGemm.apply(f, w, b, index, c), args)
+    net = torch.nn.Sequential(SparseConv3d(2, 2), SparseConv3d(2, 2, impl="per_offset"))
+    assert set_sparse_conv_impl(net, "per_offset") == 2 and {m.impl for m in net} == {"per_offset"}
+    with pytest.raises(ValueError, match="impl"):
+        SparseConv3d(2, 2, impl="dense")
+
+
+def test_conv_under_autocast_runs_in_bfloat16():
+    x = random_sparse((20, 13), res=6, channels=3)
+    conv = SparseConv3d(3, 4)
+    ref = conv(x).feats
+    for impl in ("gather_gemm", "per_offset"):
+        conv.impl = impl
+        with torch.autocast("cpu", dtype=torch.bfloat16):
+            y = conv(x).feats
+        assert y.dtype == torch.bfloat16
+        torch.testing.assert_close(y.float(), ref, atol=5e-2, rtol=5e-2)
+
+
 def test_downsample_mean_max_equal_dense_pooling(device):
     torch.manual_seed(2)
     dense = torch.randn(2, 3, 4, 4, 4, device=device)

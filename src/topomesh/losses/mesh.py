@@ -20,32 +20,41 @@ is "duplicated"). A 2-triangle prediction maps each triangle to the GT triangle 
 from __future__ import annotations
 
 import torch
-import torch.nn.functional as F
 
 from topomesh.geometry import dmc_tables as T
 from topomesh.geometry.dmc import DMCTopology
 from topomesh.geometry.flexicubes import DMCMesh
 from topomesh.geometry.mesh_ops import face_normals
+from topomesh.losses.items import item_mean, voxel_items
 from topomesh.models.targets import match_keys
 
 _POPCOUNT4 = [bin(i).count("1") for i in range(16)]
 
 
-def _empty(ref: torch.Tensor) -> torch.Tensor:
-    return ref.sum() * 0
+def _vert_items(mesh: DMCMesh, voxel_batch: torch.Tensor | None) -> torch.Tensor:
+    topo = mesh.topology
+    return voxel_items(topo.grid, voxel_batch)[topo.vert_voxel]
+
+
+def vertex_l1_per_item(mesh: DMCMesh, gt_mesh: DMCMesh, voxel_batch: torch.Tensor | None = None,
+                       num_items: int = 1) -> torch.Tensor:
+    """(num_items,) ``vertex_l1`` of each grid of a tiled batch (``voxel_batch`` (N,) the item of each
+    predicted voxel; None for a single grid)."""
+    pt, gtt = mesh.topology, gt_mesh.topology
+    if gtt.num_verts == 0:
+        return mesh.verts.new_zeros(num_items) + mesh.verts.sum() * 0
+    idx = match_keys(pt.vert_keys, gtt.vert_keys)
+    err = (mesh.verts[: pt.num_verts] - gt_mesh.verts[idx.clamp(min=0)].to(mesh.verts.dtype)).abs()
+    # unmatched vertices go to an extra item that is dropped (no mask, so no wait on the device)
+    items = torch.where(idx >= 0, _vert_items(mesh, voxel_batch), torch.full_like(idx, num_items))
+    return item_mean(err, items, num_items + 1)[:num_items]
 
 
 def vertex_l1(mesh: DMCMesh, gt_mesh: DMCMesh) -> torch.Tensor:
     """Mean absolute coordinate error (grid units) over the dual vertices whose key both meshes share
     (without teacher forcing, cells whose predicted case differs from the GT's keep only the
     (voxel, group) names they have in common); 0 when none match."""
-    pt, gtt = mesh.topology, gt_mesh.topology
-    idx = match_keys(pt.vert_keys, gtt.vert_keys)
-    ok = idx >= 0
-    if not bool(ok.any()):
-        return _empty(mesh.verts)
-    pred = mesh.verts[: pt.num_verts][ok]
-    return F.l1_loss(pred, gt_mesh.verts[idx[ok]].to(pred.dtype))
+    return vertex_l1_per_item(mesh, gt_mesh)[0]
 
 
 def quad_slots(topo: DMCTopology) -> torch.Tensor:
@@ -99,12 +108,18 @@ def match_triangles(mesh: DMCMesh, gt_mesh: DMCMesh) -> tuple[torch.Tensor, torc
     return pred_faces, gt_faces
 
 
+def normal_l1_per_item(mesh: DMCMesh, gt_mesh: DMCMesh, voxel_batch: torch.Tensor | None = None,
+                       num_items: int = 1) -> torch.Tensor:
+    """(num_items,) ``normal_l1`` of each grid of a tiled batch (arguments as ``vertex_l1_per_item``)."""
+    pf, gf = match_triangles(mesh, gt_mesh)
+    n_pred = face_normals(mesh.verts, mesh.faces[pf])
+    n_gt = face_normals(gt_mesh.verts.to(mesh.verts.dtype), gt_mesh.faces[gf])
+    quad = mesh.face_quad[pf]
+    items = voxel_items(mesh.topology.grid, voxel_batch)[mesh.topology.quad_voxels[quad, 0]]
+    return item_mean((n_pred - n_gt).abs(), items, num_items)
+
+
 def normal_l1(mesh: DMCMesh, gt_mesh: DMCMesh) -> torch.Tensor:
     """Mean absolute error of unit face normals between matched triangles (``match_triangles``);
     0 when the meshes share no quad."""
-    pf, gf = match_triangles(mesh, gt_mesh)
-    if pf.numel() == 0:
-        return _empty(mesh.verts)
-    n_pred = face_normals(mesh.verts, mesh.faces[pf])
-    n_gt = face_normals(gt_mesh.verts.to(mesh.verts.dtype), gt_mesh.faces[gf])
-    return F.l1_loss(n_pred, n_gt)
+    return normal_l1_per_item(mesh, gt_mesh)[0]

@@ -10,7 +10,7 @@ import torch.nn.functional as F
 
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.models.sparse.tensor import voxel_keys
-from topomesh.models.targets import gt_voxel_coords, match_keys
+from topomesh.models.targets import gt_voxel_key_pyramid, match_keys
 
 
 def prune_bce(logits: Sequence[torch.Tensor], coords: Sequence[torch.Tensor], resolutions: Sequence[int],
@@ -27,14 +27,14 @@ def prune_bce(logits: Sequence[torch.Tensor], coords: Sequence[torch.Tensor], re
         raise ValueError("logits, coords and resolutions need one entry per level")
     if not logits:
         raise ValueError("no pruning levels to supervise")
+    gt_keys = gt_voxel_key_pyramid([g for g in gts], list(resolutions))
     terms = []
-    for lg, cc, r in zip(logits, coords, resolutions, strict=True):
+    for lg, cc, r, gk in zip(logits, coords, resolutions, gt_keys, strict=True):
         if lg.shape != (cc.shape[0],):
             raise ValueError(f"logits {tuple(lg.shape)} and coords {tuple(cc.shape)} disagree")
         if lg.numel() == 0:
             terms.append(lg.sum() * 0)
             continue
-        gt_keys = voxel_keys(gt_voxel_coords(gts, r).to(cc.device), r)
-        target = match_keys(voxel_keys(cc, r), gt_keys) >= 0
+        target = match_keys(voxel_keys(cc, r), gk.to(cc.device), ref_sorted=True) >= 0
         terms.append(F.binary_cross_entropy_with_logits(lg, target.to(lg.dtype)))
     return torch.stack(terms).mean()

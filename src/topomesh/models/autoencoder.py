@@ -78,5 +78,5 @@ class MeshAutoencoder(nn.Module):
         if gt_pruning:
             keep = gt_voxel_pyramid(gts, self.decoder.level_resolutions(lat.z.res), gt_band)
         out = self.decoder(lat.z, keep_coords=keep, teacher=gts if teacher_forcing else None,
-                           training_mesh=training_mesh)
+                           training_mesh=training_mesh, validate_keep=False)  # keep: built just above
         return AutoencoderOutput(out, lat)

@@ -13,17 +13,26 @@ import torch
 
 from topomesh.geometry.dmc_grid import DMCGrid, corner_occupancy
 from topomesh.geometry.grid import SparseGrid, keys_to_points, point_keys
+from topomesh.models.sparse.tensor import voxel_keys
 
 
-def match_keys(query: torch.Tensor, ref: torch.Tensor) -> torch.Tensor:
+def match_keys(query: torch.Tensor, ref: torch.Tensor, ref_sorted: bool = False) -> torch.Tensor:
     """(M,) index into ``ref`` (K,) of each key of ``query`` (M,), -1 where absent. ``ref`` must be
-    unique (it need not be sorted)."""
+    unique (it need not be sorted; ``ref_sorted`` says that it is, which saves the sort)."""
     if ref.numel() == 0 or query.numel() == 0:
         return torch.full(query.shape, -1, dtype=torch.long, device=query.device)
-    sref, order = torch.sort(ref)
+    if ref_sorted:
+        sref, order = ref, None
+    else:
+        sref, order = torch.sort(ref)
     pos = torch.searchsorted(sref, query).clamp(max=sref.numel() - 1)
     found = sref[pos] == query
-    return torch.where(found, order[pos], torch.full_like(pos, -1))
+    return torch.where(found, pos if order is None else order[pos], torch.full_like(pos, -1))
+
+
+def on_device(gt: DMCGrid, device: torch.device) -> DMCGrid:
+    """``gt`` itself when it is on ``device`` (keeping the grid and mesh it has built), else a copy there."""
+    return gt if gt.device == torch.device(device) else gt.to(device)
 
 
 def _check_res(gt: DMCGrid, res: int, what: str) -> None:
@@ -39,8 +48,9 @@ def gt_corner_occupancy(grid: SparseGrid, gt: DMCGrid) -> tuple[torch.Tensor, to
         known: (C,) bool, True where the corner is a GT corner.
     """
     _check_res(gt, grid.res, "gt_corner_occupancy")
-    ggrid = gt.to(grid.device).sparse_grid()
-    gocc = corner_occupancy(ggrid, gt.corner_occ.to(grid.device))
+    gt = on_device(gt, grid.device)
+    ggrid = gt.sparse_grid()
+    gocc = corner_occupancy(ggrid, gt.corner_occ)
     idx = match_keys(point_keys(grid.corners, grid.res), point_keys(ggrid.corners, ggrid.res))
     known = idx >= 0
     occ = torch.where(known, gocc[idx.clamp(min=0)], torch.zeros_like(known))
@@ -63,22 +73,73 @@ def dilate_coords(coords: torch.Tensor, res: int, radius: int) -> torch.Tensor:
     return unique_coords(c[((c >= 0) & (c < res)).all(dim=1)], res)
 
 
+def _check_levels(gts: Sequence[DMCGrid], resolutions: Sequence[int]) -> int:
+    """The common res of ``gts``; ValueError unless every level res divides it by a power of two."""
+    if not gts:
+        raise ValueError("gts is empty")
+    ress = {g.res for g in gts}
+    if len(ress) != 1:
+        raise ValueError(f"the GTs of a batch must share one res, got {sorted(ress)}")
+    top = ress.pop()
+    for res in resolutions:
+        if top % res or (top // res) & (top // res - 1):
+            raise ValueError(f"res {res} is not the GT res {top} divided by a power of two")
+    return top
+
+
+def _decode_voxel_keys(keys: torch.Tensor, res: int) -> torch.Tensor:
+    """(M, 4) ``(b, x, y, z)`` of ``sparse.tensor.voxel_keys`` keys (M,)."""
+    return torch.stack((keys // res**3, (keys // res**2) % res, (keys // res) % res, keys % res), dim=1)
+
+
+def _gt_fine_keys(gts: Sequence[DMCGrid], band: int) -> torch.Tensor:
+    """Sorted unique voxel keys (b, x, y, z) at the GTs' res of all GT voxels widened by ``band``.
+
+    Neighbours outside the grid are clamped into it rather than dropped: a clamped offset is another
+    offset of the same radius, so the set after ``unique`` is the same and nothing waits on a mask."""
+    res, dev = gts[0].res, gts[0].device
+    xyz = torch.cat([g.coords.to(dev) for g in gts]).long()
+    counts = torch.tensor([g.num_voxels for g in gts], device=dev)
+    b = torch.arange(len(gts), device=dev).repeat_interleave(counts, output_size=xyz.shape[0])
+    if band > 0:
+        r = torch.arange(-band, band + 1, device=dev)
+        off = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
+        xyz = (xyz[:, None, :] + off[None]).clamp(0, res - 1).reshape(-1, 3)
+        b = b.repeat_interleave(off.shape[0], output_size=xyz.shape[0])
+    return torch.unique(voxel_keys(torch.cat((b[:, None], xyz), dim=1), res))
+
+
+def _coarsen(fine_keys: torch.Tensor, fine_res: int, res: int) -> torch.Tensor:
+    """Sorted unique keys at ``res`` of the parents of voxels with sorted unique keys at ``fine_res``."""
+    if res == fine_res:
+        return fine_keys
+    c = _decode_voxel_keys(fine_keys, fine_res)
+    f = fine_res // res
+    return torch.unique(voxel_keys(torch.cat((c[:, :1], c[:, 1:] // f), dim=1), res))
+
+
+def gt_voxel_keys(gts: Sequence[DMCGrid], res: int, band: int = 0) -> torch.Tensor:
+    """Sorted unique ``sparse.tensor.voxel_keys`` (M,) of ``gt_voxel_coords``."""
+    top = _check_levels(gts, [res])
+    return _coarsen(_gt_fine_keys(gts, band), top, res)
+
+
 def gt_voxel_coords(gts: Sequence[DMCGrid], res: int, band: int = 0) -> torch.Tensor:
     """(M, 4) GT voxels ``(batch, x, y, z)`` of a batch of GT grids, downsampled to ``res`` (a GT voxel
-    at the finest level marks its ancestors at coarser ones). ``band`` > 0 first widens the GT
-    surface voxels by that many voxels at the GT resolution (the narrow band of GT-guided pruning)."""
-    out = []
-    for b, gt in enumerate(gts):
-        if gt.res % res or (gt.res // res) & (gt.res // res - 1):
-            raise ValueError(f"res {res} is not the GT res {gt.res} divided by a power of two")
-        fine = dilate_coords(gt.coords.long(), gt.res, band)
-        c = unique_coords(fine // (gt.res // res), res)
-        out.append(torch.cat((torch.full_like(c[:, :1], b), c), dim=1))
-    if not out:
-        raise ValueError("gts is empty")
-    return torch.cat(out)
+    at the finest level marks its ancestors at coarser ones), in key order. ``band`` > 0 first widens
+    the GT surface voxels by that many voxels at the GT resolution (the narrow band of GT-guided
+    pruning). One pass over the whole batch."""
+    return _decode_voxel_keys(gt_voxel_keys(gts, res, band), res)
+
+
+def gt_voxel_key_pyramid(gts: Sequence[DMCGrid], resolutions: Sequence[int], band: int = 0) -> list[torch.Tensor]:
+    """``gt_voxel_keys`` at each of ``resolutions``, the widening done once."""
+    top = _check_levels(gts, resolutions)
+    fine = _gt_fine_keys(gts, band)
+    return [_coarsen(fine, top, r) for r in resolutions]
 
 
 def gt_voxel_pyramid(gts: Sequence[DMCGrid], resolutions: Sequence[int], band: int = 0) -> list[torch.Tensor]:
     """GT voxel sets (see ``gt_voxel_coords``) at each of ``resolutions``."""
-    return [gt_voxel_coords(gts, r, band) for r in resolutions]
+    keys = gt_voxel_key_pyramid(gts, resolutions, band)
+    return [_decode_voxel_keys(k, r) for k, r in zip(keys, resolutions, strict=True)]

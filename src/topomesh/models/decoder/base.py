@@ -1,7 +1,14 @@
-"""Shared machinery of the FlexiCubes decoders: trunk, per-voxel head, per-grid mesh extraction."""
+"""Shared machinery of the FlexiCubes decoders: trunk, per-voxel head, mesh extraction.
+
+Extraction runs either per grid of the batch or, with ``batched_extraction`` (the default), once on
+all grids tiled into one (``models.tiling``): the same meshes, with a number of kernel launches that
+does not grow with the batch. The mesh geometry always runs in float32, outside any autocast region
+(autocast is for the network).
+"""
 
 from __future__ import annotations
 
+import dataclasses
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 
@@ -14,6 +21,13 @@ from topomesh.geometry.grid import SparseGrid
 from topomesh.models.decoder.output import DecodedShape, DecoderOutput
 from topomesh.models.decoder.trunk import SparseUpsamplingTrunk
 from topomesh.models.sparse.tensor import SparseVoxelTensor
+from topomesh.models.tiling import GridTiling
+
+
+def _float32(device: torch.device):
+    """A region without autocast, for the mesh geometry."""
+    return torch.autocast(device.type, enabled=False)
+
 
 # FlexiCubes weights shared by both decoders: alpha (8), beta (12), gamma (1), delta (8 x 3)
 WEIGHT_CHANNELS = 8 + 12 + 1 + 24
@@ -26,16 +40,20 @@ class FlexiDecoderBase(nn.Module, ABC):
     Args:
         latent_channels, channels, depth, num_heads, window_size: see ``SparseUpsamplingTrunk``.
         delta_bound: corner deformation bound in voxels (tanh-bounded, < 0.5 keeps corners apart).
+        batched_extraction: extract all grids of a batch at once, tiled (module docstring); an
+            attribute that may change later.
     """
 
     field_channels = 0
 
     def __init__(self, latent_channels: int = 8, channels: Sequence[int] = (128, 64, 32), depth: int = 2,
-                 num_heads: int = 4, window_size: int = 64, delta_bound: float = 0.45):
+                 num_heads: int = 4, window_size: int = 64, delta_bound: float = 0.45,
+                 batched_extraction: bool = True):
         super().__init__()
         if not 0 < delta_bound < 0.5:
             raise ValueError(f"delta_bound must lie in (0, 0.5) voxels, got {delta_bound}")
         self.delta_bound = delta_bound
+        self.batched_extraction = bool(batched_extraction)
         self.trunk = SparseUpsamplingTrunk(latent_channels, channels, depth, num_heads, window_size)
         self.head = nn.Linear(self.trunk.out_channels, self.field_channels + WEIGHT_CHANNELS)
 
@@ -62,7 +80,8 @@ class FlexiDecoderBase(nn.Module, ABC):
         """Mesh of one grid from its voxels' raw head outputs (N, field_channels + WEIGHT_CHANNELS)."""
 
     def forward(self, z: SparseVoxelTensor, *, keep_coords: Sequence[torch.Tensor] | None = None,
-                teacher: Sequence[DMCGrid] | None = None, training_mesh: bool | None = None) -> DecoderOutput:
+                teacher: Sequence[DMCGrid] | None = None, training_mesh: bool | None = None,
+                validate_keep: bool = True) -> DecoderOutput:
         """Decode a batch of sparse latents.
 
         Args:
@@ -72,17 +91,36 @@ class FlexiDecoderBase(nn.Module, ABC):
             teacher: teacher forcing: one GT ``DMCGrid`` per batch grid; the topology then comes from
                 the GT occupancy at every predicted corner the GT knows (the prediction elsewhere).
             training_mesh: 4 triangles per quad (the FlexiCubes training split); default: ``self.training``.
+            validate_keep: check keep_coords (one device sync and a sort per level); off for sets that
+                ``gt_voxel_pyramid`` built.
         """
         if teacher is not None and len(teacher) != z.batch_size:
             raise ValueError(f"teacher needs one DMCGrid per batch grid ({z.batch_size}), got {len(teacher)}")
         training = self.training if training_mesh is None else training_mesh
-        x, logits, coords, ress = self.trunk(z, keep_coords)
-        raw = self.head(x.feats)
-        shapes = []
-        for b in range(z.batch_size):
-            m = x.batch == b
-            grid = SparseGrid.from_coords(x.coords[m, 1:], x.res, validate=False)
-            if teacher is not None and teacher[b].res != x.res:
-                raise ValueError(f"teacher grid {b} has res {teacher[b].res}, the decoder outputs res {x.res}")
-            shapes.append(self.extract(grid, raw[m], None if teacher is None else teacher[b], training))
-        return DecoderOutput(shapes=shapes, voxels=x, prune_logits=logits, prune_coords=coords, prune_res=ress)
+        x, logits, coords, ress = self.trunk(z, keep_coords, validate_keep=validate_keep)
+        if teacher is not None:
+            bad = [b for b, g in enumerate(teacher) if g.res != x.res]
+            if bad:
+                raise ValueError(f"teacher grid {bad[0]} has res {teacher[bad[0]].res}, "
+                                 f"the decoder outputs res {x.res}")
+        raw = self.head(x.feats).float()
+
+        def per_grid() -> list[DecodedShape]:
+            with _float32(x.device):
+                shapes = []
+                for b in range(z.batch_size):
+                    m = x.batch == b
+                    grid = SparseGrid.from_coords(x.coords[m, 1:], x.res, validate=False)
+                    shapes.append(self.extract(grid, raw[m], None if teacher is None else teacher[b], training))
+                return shapes
+
+        if not self.batched_extraction:
+            return DecoderOutput(per_grid(), x, logits, coords, ress)
+        tiling = GridTiling(z.batch_size, x.res)
+        with _float32(x.device):
+            grid = SparseGrid.from_coords(tiling.tile_coords(x.coords), tiling.tiled_res, validate=False)
+            tiled_teacher = None if teacher is None else tiling.tile_gts(teacher, x.device)
+            tiled = self.extract(grid, raw, tiled_teacher, training)
+        tiled = dataclasses.replace(tiled, voxel_batch=x.batch, num_items=z.batch_size)
+        return DecoderOutput(None, x, logits, coords, ress, tiled=tiled, tiling=tiling, tiled_gt=tiled_teacher,
+                             tiled_gt_of=teacher, extract_shapes=per_grid)

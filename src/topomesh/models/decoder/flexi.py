@@ -26,8 +26,8 @@ class FlexiDecoder(FlexiDecoderBase):
     def extract(self, grid: SparseGrid, raw: torch.Tensor, teacher: DMCGrid | None, training: bool) -> DecodedShape:
         s8 = raw[:, :8, None]  # (N, 8, 1)
         alpha, beta, gamma, delta8 = self._weights(raw)
-        s = corner_mean(grid, s8)[:, 0]  # (C,)
-        delta = corner_mean(grid, delta8)
+        cm = corner_mean(grid, torch.cat((s8, delta8), dim=2))  # (C, 4) = s, delta
+        s, delta = cm[:, 0], cm[:, 1:]
         occ = s < 0
         if teacher is not None:
             gt_occ, known = gt_corner_occupancy(grid, teacher)

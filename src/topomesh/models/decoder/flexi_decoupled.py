@@ -31,9 +31,9 @@ class FlexiDecoupledDecoder(FlexiDecoderBase):
         o8 = raw[:, :8, None]  # (N, 8, 1) occupancy logits
         u8 = F.softplus(raw[:, 8:16])[..., None]  # (N, 8, 1) magnitude >= 0
         alpha, beta, gamma, delta8 = self._weights(raw)
-        logits = corner_mean(grid, o8)[:, 0]  # (C,)
-        u = corner_mean(grid, u8)[:, 0]
-        delta = corner_mean(grid, delta8)  # (C, 3)
+        # one average for all three fields: (C, 5) = logit, u, delta
+        cm = corner_mean(grid, torch.cat((o8, u8, delta8), dim=2))
+        logits, u, delta = cm[:, 0], cm[:, 1], cm[:, 2:]  # (C,), (C,), (C, 3)
         occ = logits > 0
         if teacher is not None:
             gt_occ, known = gt_corner_occupancy(grid, teacher)

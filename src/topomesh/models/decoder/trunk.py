@@ -34,19 +34,21 @@ class PrunedUpsampleBlock(nn.Module):
         self.prune_head = nn.Sequential(nn.LayerNorm(out_channels), nn.Linear(out_channels, 1))
         self.refine = SparseResBlock(out_channels)
 
-    def forward(self, x: SparseVoxelTensor, keep_coords: torch.Tensor | None = None):
-        """keep_coords: (K, 4) voxels to keep at 2 res (GT-guided), or None to keep logit > 0.
+    def forward(self, x: SparseVoxelTensor, keep_coords: torch.Tensor | None = None, validate: bool = True):
+        """keep_coords: (K, 4) voxels to keep at 2 res (GT-guided), or None to keep logit > 0;
+        ``validate`` checks them (a device sync and a sort; skip it for sets built by ``gt_voxel_pyramid``).
 
         Returns:
             y: the kept, refined children.  logits: (8N,) keep logits of all children.
             children: (8N, 4) their coordinates.
         """
         ch = self.up(x)
-        logits = self.prune_head(ch.feats).squeeze(1)
+        logits = self.prune_head(ch.feats).squeeze(1).float()  # float32 for the loss under autocast
         if keep_coords is None:
             keep = logits > 0
         else:
-            validate_voxel_coords(keep_coords, ch.res)
+            if validate:
+                validate_voxel_coords(keep_coords, ch.res)
             keep = match_keys(voxel_keys(ch.coords, ch.res), voxel_keys(keep_coords.to(ch.device), ch.res)) >= 0
         return self.refine(ch.select(keep)), logits, ch.coords
 
@@ -73,8 +75,10 @@ class SparseUpsamplingTrunk(nn.Module):
         self.transformer = SparseTransformer(channels[0], depth, num_heads, window_size)
         self.blocks = nn.ModuleList(PrunedUpsampleBlock(a, b) for a, b in pairwise(channels))
 
-    def forward(self, z: SparseVoxelTensor, keep_coords: Sequence[torch.Tensor] | None = None):
-        """keep_coords: None, or one (K_l, 4) voxel set per upsampling level (coarse to fine).
+    def forward(self, z: SparseVoxelTensor, keep_coords: Sequence[torch.Tensor] | None = None,
+                validate_keep: bool = True):
+        """keep_coords: None, or one (K_l, 4) voxel set per upsampling level (coarse to fine);
+        validate_keep: check them (``PrunedUpsampleBlock``).
 
         Returns (features at the output res, per-level logits, per-level child coords, per-level res)."""
         if z.channels != self.latent_channels:
@@ -85,7 +89,7 @@ class SparseUpsamplingTrunk(nn.Module):
         x = self.transformer(z.replace(self.inp(z.feats)))
         logits, coords, ress = [], [], []
         for i, block in enumerate(self.blocks):
-            x, lg, cc = block(x, None if keep_coords is None else keep_coords[i])
+            x, lg, cc = block(x, None if keep_coords is None else keep_coords[i], validate_keep)
             logits.append(lg)
             coords.append(cc)
             ress.append(x.res)

@@ -46,7 +46,7 @@ class DiagonalGaussianLatent(nn.Module):
 
     def forward(self, x: SparseVoxelTensor, sample: bool | None = None) -> LatentSample:
         """Sample when ``sample`` (default: in training mode), else return the mean."""
-        mean, logvar = self.proj(x.feats).chunk(2, dim=1)
+        mean, logvar = self.proj(x.feats).float().chunk(2, dim=1)  # float32 for the KL under autocast
         logvar = logvar.clamp(*self.logvar_range)
         if self.training if sample is None else sample:
             z = mean + torch.exp(0.5 * logvar) * torch.randn_like(mean)

@@ -138,6 +138,15 @@ class SparseVoxelTensor:
             self._cache[key] = self.lookup(self.coords[:, None, :] + off4[None])  # (N, K^3)
         return self._cache[key]
 
+    def neighbour_gather_index(self, kernel_size: int = 3) -> torch.Tensor:
+        """(N, K^3) ``neighbour_index`` with N in place of -1: rows into the features with one zero
+        row appended (what the gather-GEMM convolution reads)."""
+        key = ("gather", kernel_size)
+        if key not in self._cache:
+            nbr = self.neighbour_index(kernel_size)
+            self._cache[key] = torch.where(nbr >= 0, nbr, torch.full_like(nbr, self.num_voxels))
+        return self._cache[key]
+
     def neighbour_pairs(self, kernel_size: int = 3) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """For each kernel offset k, ``(dst, src)``: (M_k,) rows whose neighbour at offset k exists and
         (M_k,) that neighbour's row (only the pairs that exist: a gather/scatter over them has no
