@@ -48,12 +48,9 @@ def _read(path: Path) -> bytes:
 
 
 def _grid_from_mesh(path: Path, res: int, device: str):
-    try:
-        from topomesh.remesh.io import load_mesh
-        from topomesh.remesh.pipeline import remesh
-    except ImportError as exc:
-        raise CodecError(f"{path} is not a .dmc file and topomesh.remesh is not available to remesh it "
-                         f"({exc})") from exc
+    from topomesh.remesh.io import load_mesh
+    from topomesh.remesh.pipeline import remesh
+
     verts, faces = load_mesh(path)
     return remesh(verts, faces, res, device=device).dmc
 

@@ -8,7 +8,6 @@ record encoded by ``topomesh.codec.encode``. Bad input exits with status 2 and o
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from pathlib import Path
 
@@ -28,17 +27,6 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--eps", type=float, default=DEFAULT_EPS, help=f"envelope offset in voxels (default {DEFAULT_EPS})")
     ap.add_argument("--verbose", action="store_true", help="print the time of each stage")
     return ap.parse_args(argv)
-
-
-def _encode(dmc) -> bytes:
-    try:
-        codec = importlib.import_module("topomesh.codec")
-    except ImportError as exc:
-        raise SystemExit(f"topomesh-remesh: cannot write .dmc: topomesh.codec is not available ({exc})") from exc
-    encode = getattr(codec, "encode", None)
-    if encode is None:
-        raise SystemExit("topomesh-remesh: cannot write .dmc: topomesh.codec has no encode(grid) function")
-    return encode(dmc)
 
 
 def main(argv=None) -> int:
@@ -68,7 +56,9 @@ def main(argv=None) -> int:
         print(f"topomesh-remesh: {exc}", file=sys.stderr)
         return 2
     if suffix == ".dmc":
-        out.write_bytes(_encode(result.dmc.to("cpu")))
+        from topomesh.codec import encode
+
+        out.write_bytes(encode(result.dmc.to("cpu")))
         n_faces = None
     else:
         import trimesh
