@@ -16,6 +16,7 @@ from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_di
 from topomesh.callbacks import GTGuidedPruning, ProgressiveResolution, TeacherForcing
 from topomesh.cli.common import CONF_DIR, ConfigError, build, check_config, instantiate_list
 from topomesh.cli.eval import eval_config
+from topomesh.data.corpus import CorpusSource, PyBulletSource
 from topomesh.data.datamodule import MeshDataModule
 from topomesh.data.sources import DataSourceError, MeshFolderSource, PreparedSource, ProceduralSource
 from topomesh.lit import TopoVAE
@@ -91,7 +92,10 @@ def test_remesher_options_instantiate(tmp_path, remesher):
 
 @pytest.mark.parametrize("data", options("data"))
 def test_data_options_instantiate(tmp_path, data, mesh_dir, prepared_dir):
-    root = {"mesh_folder": [f"data.source.root={mesh_dir}"], "prepared": [f"data.source.root={prepared_dir}"]}
+    root = {"mesh_folder": [f"data.source.root={mesh_dir}"], "prepared": [f"data.source.root={prepared_dir}"],
+            "corpus": [f"paths.meshes_dir={mesh_dir}"]}
+    if data in ("pybullet", "corpus"):
+        pytest.importorskip("pybullet_data", reason="pybullet is not installed (pip install 'topomesh[pybullet]')")
     cfg = compose_cfg("train", tmp_path, [f"data={data}", "data.res=16", *root.get(data, [])])
     if data == "thingi10k":  # no local copy here (or not even the package): a clear error, no download
         with pytest.raises(Exception, match=r"no local Thingi10K copy|needs the thingi10k package"):
@@ -100,7 +104,8 @@ def test_data_options_instantiate(tmp_path, data, mesh_dir, prepared_dir):
     dm = hydra.utils.instantiate(cfg.data)
     assert isinstance(dm, MeshDataModule) and dm.res == 16
     assert isinstance(dm.remesher, Remesher)
-    expected = {"procedural": ProceduralSource, "mesh_folder": MeshFolderSource, "prepared": PreparedSource}[data]
+    expected = {"procedural": ProceduralSource, "mesh_folder": MeshFolderSource, "prepared": PreparedSource,
+                "pybullet": PyBulletSource, "corpus": CorpusSource}[data]
     assert isinstance(dm.source, expected)
 
 
