@@ -6,6 +6,7 @@ optimizer:
   _partial_: true
   lr: 1.0e-4
   weight_decay: 0.0
+  fused: true   # one kernel for all parameters (CPU and CUDA) instead of ~10 per parameter
 scheduler: null
 scheduler_interval: step
 # training switches (callbacks of the curriculum change them during training)
@@ -21,3 +22,7 @@ num_renders: 2
 render_size: 256
 export_glb: true
 seed: ${seed}
+# speed switches of the training step (issue 16); mixed precision is trainer.precision=bf16-mixed
+sparse_conv_impl: gather_gemm   # or per_offset: one gather / matmul / scatter per kernel offset (the earlier path)
+batched_extraction: true        # decode and score all grids of a batch at once, tiled into one grid
+compile: false                  # torch.compile the dense MLPs (slow first steps; meant for GPUs)

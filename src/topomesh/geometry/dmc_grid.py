@@ -82,6 +82,10 @@ class DMCGrid:
     def sparse_grid(self) -> SparseGrid:
         return self._grid_and_occupancy[0]
 
+    def grid_occupancy(self) -> torch.Tensor:
+        """(C,) bool occupancy at the corners of ``sparse_grid()`` (built once, with the grid)."""
+        return self._grid_and_occupancy[1]
+
     def topology(self) -> DMCTopology:
         return dmc_topology(*self._grid_and_occupancy)
 

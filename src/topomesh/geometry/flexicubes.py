@@ -46,8 +46,18 @@ def _check(name: str, t: torch.Tensor | None, shape: tuple[int, ...], grid: Spar
         raise ValueError(f"{name} must have shape {shape}, got {got}")
     if t.device != grid.device:
         raise ValueError(f"{name} is on {t.device} but the grid is on {grid.device}")
-    if t.dtype.is_floating_point and not bool(torch.isfinite(t).all()):
-        raise ValueError(f"{name} contains NaN or infinite values")
+
+
+def _check_finite(**tensors: torch.Tensor | None) -> None:
+    """ValueError naming the first floating tensor with a NaN or infinity; one read from the device
+    for all of them (each read waits for a GPU to finish its queue)."""
+    named = [(k, t) for k, t in tensors.items() if t is not None and t.dtype.is_floating_point]
+    if not named:
+        return
+    ok = torch.stack([torch.isfinite(t).all() for _, t in named]).tolist()
+    for (name, _), good in zip(named, ok, strict=True):
+        if not good:
+            raise ValueError(f"{name} contains NaN or infinite values")
 
 
 def normalize_weights(alpha_raw, beta_raw, gamma_raw, weight_scale: float = 0.99):
@@ -201,6 +211,7 @@ def flexicubes(grid: SparseGrid, s: torch.Tensor | None = None, *, occ: torch.Te
         training: 4 triangles per quad (differentiable centre) instead of 2.
         split_bits: (N, 3) bool stored quad splits (inference), overrides gamma.
     """
+    s_given = s is not None
     if s is None:
         if occ is None or u is None:
             raise ValueError("pass either s (coupled) or both occ and u (decoupled)")
@@ -214,6 +225,7 @@ def flexicubes(grid: SparseGrid, s: torch.Tensor | None = None, *, occ: torch.Te
     _check("gamma", gamma, (grid.num_voxels,), grid)
     _check("delta", delta, (grid.num_corners, 3), grid)
     _check("split_bits", split_bits, (grid.num_voxels, 3), grid)
+    _check_finite(s=s if s_given else None, u=u, alpha=alpha, beta=beta, gamma=gamma, delta=delta)
     topo_occ = s < 0 if occ is None else occ
     if occ is not None and u is None and bool(((s < 0) != occ).any()):
         # teacher forcing with a coupled field: place vertices with the forced signs
@@ -229,6 +241,7 @@ def mesh_from_vertex_table(grid: SparseGrid, occ: torch.Tensor, table: torch.Ten
     grid units (what the remesher writes and the codec stores)."""
     _check("vertex table", table, (grid.num_voxels, T.MAX_GROUPS, 3), grid)
     _check("split_bits", split_bits, (grid.num_voxels, 3), grid)
+    _check_finite(**{"vertex table": table})
     topo = dmc_topology(grid, occ)
     verts = vertices_from_table(topo, table)
     reg = torch.zeros(topo.num_verts, dtype=verts.dtype, device=verts.device)

@@ -37,6 +37,8 @@ from topomesh.lit.artifacts import log_artifacts, render_comparison, save_glb, s
 from topomesh.losses import TopoMeshLoss
 from topomesh.metrics import METRIC_KEYS, MeshMetrics
 from topomesh.models.autoencoder import AutoencoderOutput, MeshAutoencoder
+from topomesh.models.compile import compile_dense_parts
+from topomesh.models.sparse.conv import set_sparse_conv_impl
 from topomesh.render import png_bytes
 
 LOGGED_METRICS = ("cd", "cd_l2", "f1", "f1_sharp", "anc", "precision", "recall", "accuracy", "completeness",
@@ -54,13 +56,21 @@ class TopoVAE(L.LightningModule):
         num_renders: validation items rendered and exported per validation run.  render_size: pixels.
         export_glb: also write GLB files (wandb's interactive 3D view).
         seed: base of the per-step seeding.
+        sparse_conv_impl: 'gather_gemm' (one gather and GEMM per layer) or 'per_offset' (one per
+            kernel offset, the earlier path); see ``models.sparse.conv``.
+        batched_extraction: decode and score all grids of a batch at once (``models.tiling``) instead
+            of one by one.
+        compile: ``torch.compile`` the dense MLPs (``models.compile``; first steps are slow).
+    Mixed precision comes from the trainer (``trainer.precision=bf16-mixed``): autocast then covers
+    the network, while the decoder's mesh extraction and the losses run in float32.
     """
 
     def __init__(self, encoder, latent, decoder, loss: TopoMeshLoss | None = None,
                  optimizer: Callable | None = None, scheduler: Callable | None = None,
                  scheduler_interval: str = "step", teacher_forcing_ratio: float = 1.0, gt_pruning: bool = True,
                  gt_band: int = 0, metrics: Mapping | None = None, num_renders: int = 2, render_size: int = 256,
-                 export_glb: bool = True, seed: int = 0):
+                 export_glb: bool = True, seed: int = 0, sparse_conv_impl: str = "gather_gemm",
+                 batched_extraction: bool = True, compile: bool = False):
         super().__init__()
         # plain containers only, so that checkpoints load with torch.load(weights_only=True)
         metrics = {str(k): v for k, v in dict(metrics or {}).items()}
@@ -69,6 +79,10 @@ class TopoVAE(L.LightningModule):
         if scheduler_interval not in ("step", "epoch"):
             raise ValueError(f"scheduler_interval must be 'step' or 'epoch', got {scheduler_interval!r}")
         self.net = MeshAutoencoder(encoder, latent, decoder)
+        set_sparse_conv_impl(self.net, sparse_conv_impl)
+        self.net.decoder.batched_extraction = bool(batched_extraction)
+        if compile:
+            compile_dense_parts(self.net)
         self.loss = loss if loss is not None else TopoMeshLoss()
         self.optimizer_factory = optimizer
         self.scheduler_factory, self.scheduler_interval = scheduler, scheduler_interval

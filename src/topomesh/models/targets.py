@@ -11,7 +11,7 @@ from collections.abc import Sequence
 
 import torch
 
-from topomesh.geometry.dmc_grid import DMCGrid, corner_occupancy
+from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.geometry.grid import SparseGrid, keys_to_points, point_keys
 from topomesh.models.sparse.tensor import voxel_keys
 
@@ -49,8 +49,7 @@ def gt_corner_occupancy(grid: SparseGrid, gt: DMCGrid) -> tuple[torch.Tensor, to
     """
     _check_res(gt, grid.res, "gt_corner_occupancy")
     gt = on_device(gt, grid.device)
-    ggrid = gt.sparse_grid()
-    gocc = corner_occupancy(ggrid, gt.corner_occ)
+    ggrid, gocc = gt.sparse_grid(), gt.grid_occupancy()
     idx = match_keys(point_keys(grid.corners, grid.res), point_keys(ggrid.corners, ggrid.res))
     known = idx >= 0
     occ = torch.where(known, gocc[idx.clamp(min=0)], torch.zeros_like(known))

@@ -36,8 +36,11 @@ def voxel_point_attention(scores: torch.Tensor, values: torch.Tensor, voxel: tor
         voxel: (P,) voxel index of each point in [0, num_voxels).
         num_voxels: N.
     Returns:
-        (N, H, D); voxels without points get zeros.
+        (N, H, D) in float32 at least (the scatter sums are not done in bfloat16 under autocast);
+        voxels without points get zeros.
     """
+    dt = torch.promote_types(scores.dtype, torch.promote_types(values.dtype, torch.float32))
+    scores, values = scores.to(dt), values.to(dt)
     h = scores.shape[1]
     idx = voxel[:, None].expand(-1, h)
     # per-voxel max for a stable exp; it cancels in the ratio, so it needs no gradient
@@ -124,14 +127,17 @@ class VoxelPointEncoder(nn.Module):
             raise ValueError("points is empty; the encoder needs at least one point")
         if self.use_normals and (normals is None or tuple(normals.shape) != (p, 3)):
             raise ValueError(f"normals must have shape ({p}, 3), got {getattr(normals, 'shape', None)}")
+        if batch is not None and (tuple(batch.shape) != (p,) or batch.dtype.is_floating_point):
+            raise ValueError(f"batch must be an integer tensor of shape ({p},), got {tuple(batch.shape)}")
+        # the value checks in one read from the device (each read waits for the GPU to catch up)
+        stats = [torch.isfinite(points).all().to(points.dtype), points.min(), points.max()]
         if batch is not None:
-            if tuple(batch.shape) != (p,) or batch.dtype.is_floating_point:
-                raise ValueError(f"batch must be an integer tensor of shape ({p},), got {tuple(batch.shape)}")
-            if batch_size is not None and int(batch.max()) >= batch_size:
-                raise ValueError(f"batch index {int(batch.max())} is out of range for batch_size {batch_size}")
-        if not bool(torch.isfinite(points).all()):
+            stats.append(batch.max().to(points.dtype))
+        finite, lo, hi, *top = torch.stack(stats).tolist()
+        if top and batch_size is not None and int(top[0]) >= batch_size:
+            raise ValueError(f"batch index {int(top[0])} is out of range for batch_size {batch_size}")
+        if not finite:
             raise ValueError("points contain NaN or infinite values")
-        lo, hi = float(points.min()), float(points.max())
         if lo < -1 - 1e-4 or hi > 1 + 1e-4:
             raise ValueError(f"points must lie in [-1, 1]^3, got values in [{lo:.4f}, {hi:.4f}]")
 

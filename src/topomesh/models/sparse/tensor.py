@@ -167,7 +167,9 @@ class SparseVoxelTensor:
 
     def select(self, mask: torch.Tensor) -> SparseVoxelTensor:
         """The voxels where ``mask`` (N,) bool is True (a fresh cache: the voxel set changes)."""
-        return SparseVoxelTensor(self.coords[mask], self.feats[mask], self.res, self.batch_size, validate=False)
+        rows = torch.nonzero(mask).squeeze(1)  # one wait on the device for both gathers
+        return SparseVoxelTensor(self.coords.index_select(0, rows), self.feats.index_select(0, rows), self.res,
+                                 self.batch_size, validate=False)
 
     @staticmethod
     def from_dense(dense: torch.Tensor) -> SparseVoxelTensor:
