@@ -107,7 +107,7 @@ def test_eval_on_a_mesh_folder_of_a_run_trained_on_procedural_shapes(smoke_run, 
     from topomesh.data.procedural import write_cad_shapes
 
     run, _, _ = smoke_run
-    folder = tmp_path / "meshes"
+    folder = tmp_path / "cad_shapes"  # not "meshes": another test counts the session cache's folder-meshes-*
     folder.mkdir()
     write_cad_shapes(folder, 2, seed=11)
     overrides = [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", "data=mesh_folder", f"data.source.root={folder}",
@@ -116,7 +116,7 @@ def test_eval_on_a_mesh_folder_of_a_run_trained_on_procedural_shapes(smoke_run, 
     assert all(math.isfinite(out[f"test/{k}"]) for k in ("cd", "f1", "anc"))
     names = {p.stem for p in (tmp_path / "run" / "test" / "gt").glob("*.obj")}
     assert names == {p.stem for p in folder.iterdir()}, names  # the folder's meshes, not procedural items
-    assert len(list((cache_dir / "prepared").glob("folder-meshes-r16-*"))) >= 1  # remeshed at the run's res 16
+    assert len(list((cache_dir / "prepared").glob("folder-cad_shapes-r16-*"))) == 1  # remeshed at the run's res 16
 
 
 @pytest.mark.parametrize("ckpt_step", [3, 4])  # the end of epoch 0, and mid-epoch 1

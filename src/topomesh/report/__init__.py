@@ -5,7 +5,8 @@ with tables, bar charts, dihedral-angle histograms and renders of the worst mesh
     build_report(pred_dir, gt_dir, out_dir, MetricSettings())   # -> out_dir/report.md
 
 ``inputs``: reading and pairing the mesh files; ``tables``: number formatting, Markdown tables, CSV;
-``plots``: bar charts, histograms and side-by-side renders; ``build``: the folder report itself.
+``plots``: bar charts, histograms and side-by-side renders; ``build``: the folder report itself;
+``shape_demo``: the geometry demo's meshes, checks and summary (``topomesh-demo``).
 Metric definitions: docs/metrics.md. Layer: above ``metrics``, ``render`` and ``remesh`` (it reads mesh
 files with ``remesh.io``), below ``cli``.
 """
