@@ -22,17 +22,7 @@ from pathlib import Path
 import hydra
 from omegaconf import DictConfig, OmegaConf
 
-from topomesh.cli.common import (
-    CONF_DIR,
-    build,
-    eval_resolutions,
-    evaluate_at_resolutions,
-    fail,
-    output_dir,
-    scalars,
-    user_errors,
-    write_report,
-)
+from topomesh.cli import common
 
 log = logging.getLogger("topomesh.train")
 
@@ -41,36 +31,37 @@ def run_train(cfg: DictConfig, extra_callbacks: list | None = None) -> dict[str,
     """Fit (and test) as configured; returns the final metrics (``train/*``, ``val/*``, ``test/*``)."""
     from lightning.pytorch.utilities import rank_zero_only
 
-    out = output_dir(cfg)
+    out = common.output_dir(cfg)
     # under DDP every rank runs this function (Lightning relaunches the command); rank 0 writes the files
     if rank_zero_only.rank == 0:
         OmegaConf.save(cfg, out / "config.yaml")
-    datamodule, model, trainer = build(cfg, extra_callbacks)
+    datamodule, model, trainer = common.build(cfg, extra_callbacks)
     metrics: dict[str, float] = {}
     if cfg.get("train", True):
         trainer.fit(model, datamodule=datamodule, ckpt_path=cfg.get("ckpt_path"))
-        metrics.update(scalars(trainer.callback_metrics))
+        metrics.update(common.scalars(trainer.callback_metrics))
     if cfg.get("test", False):
         results = trainer.test(model, datamodule=datamodule)  # every rank's meshes are exported when it returns
         for r in results:
-            metrics.update(scalars(r))
+            metrics.update(common.scalars(r))
         if trainer.is_global_zero:
-            report = write_report(Path(trainer.default_root_dir), cfg.model)
+            report = common.write_report(Path(trainer.default_root_dir), cfg.model)
             if report is not None:
                 log.info("report: %s", report)
-        metrics.update(evaluate_at_resolutions(datamodule, model, trainer, eval_resolutions(cfg, trainer)))
+        ress = common.eval_resolutions(cfg, trainer)
+        metrics.update(common.evaluate_at_resolutions(datamodule, model, trainer, ress))
     if trainer.is_global_zero:
         (out / "metrics.json").write_text(json.dumps(metrics, indent=2, sort_keys=True))
     return metrics
 
 
-@hydra.main(version_base="1.3", config_path=CONF_DIR, config_name="train")
+@hydra.main(version_base="1.3", config_path=common.CONF_DIR, config_name="train")
 def main(cfg: DictConfig) -> float | None:
     """Console entry point (``topomesh-train``); returns the ``optimized_metric`` for sweepers."""
     try:
         metrics = run_train(cfg)
-    except user_errors() as exc:
-        fail("topomesh-train", exc)
+    except common.user_errors() as exc:
+        common.fail("topomesh-train", exc)
     key = cfg.get("optimized_metric")
     return metrics.get(key) if key else None
 
