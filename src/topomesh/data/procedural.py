@@ -1,23 +1,36 @@
 """Deterministic CAD-like test shapes (manifold3d booleans), the default training data.
 
-Each shape is a solid made of boxes, cylinders and spheres combined by exact booleans: plain boxes,
-cylinders, plates with drilled holes, slotted blocks, filleted (rounded) boxes, L-brackets, tubes,
-stepped shafts and box/sphere intersections. They have flat faces, sharp edges, curved patches and
-holes (genus > 0), which is what the sharp-feature metrics are about. Shape ``i`` of a seed depends
-only on ``(seed, i)``, so a data set is reproducible bit for bit and can be extended.
+The first nine kinds are the original simple solids (plain boxes, cylinders, plates with drilled holes,
+slotted blocks, filleted boxes, L-brackets, tubes, stepped shafts and box/sphere intersections; the
+demo uses the first six). After them come the part families of ``topomesh.data.cad`` (plates with hole
+patterns, brackets, flanges, keyed shafts, gears, housings, shells, extrusions, revolutions, pipe
+fittings, fasteners and boolean compositions; see ``topomesh.data.cad.families``), each scaled to a
+longest side of 1 and centred. They have flat faces, sharp edges, curved patches and holes (genus > 0),
+which is what the sharp-feature metrics are about. Shape ``i`` of a seed depends only on
+``(seed, i)``, so a data set is reproducible bit for bit and can be extended; every kind is also a
+class label, read back from an item's name with ``family_of``.
 
     shapes = cad_shapes(8, seed=0)            # [(name, verts (V, 3) float64, faces (F, 3) int64), ...]
     write_cad_shapes(folder, 8, seed=0)       # the same as OBJ files, for ``prepare_dataset``
+    family_of("0012_spur_gear")               # "spur_gear"
 """
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 
-KINDS = ("box", "cylinder", "plate_holes", "slot", "fillet_box", "bracket", "tube", "shaft", "boolean")
+from topomesh.data.cad.families import FAMILIES as CAD_FAMILIES
+
+# the nine original kinds stay first and in this order (the demo and old data sets use them by index)
+LEGACY_KINDS = ("box", "cylinder", "plate_holes", "slot", "fillet_box", "bracket", "tube", "shaft", "boolean")
+KINDS = LEGACY_KINDS + tuple(CAD_FAMILIES)
+# every kind is a class label; FAMILIES.index(label) is its integer id
+FAMILIES = KINDS
+_NAME = re.compile(r"^\d+_(?P<family>[a-z0-9_]+?)(\.obj)?$")
 
 
 def _m3():
@@ -115,11 +128,21 @@ _BUILDERS: dict[str, Callable] = {
     "box": _box_shape, "cylinder": _cylinder_shape, "plate_holes": _plate_holes, "slot": _slot,
     "fillet_box": _fillet_box, "bracket": _bracket, "tube": _tube, "shaft": _shaft, "boolean": _boolean,
 }
+_KIND_SET = frozenset(KINDS)
+
+
+def family_of(item_name: str) -> str:
+    """The class label of a procedural item from its name (or file name): ``"0012_spur_gear"`` ->
+    ``"spur_gear"``. Raises ValueError for a name that is not ``<index>_<kind>`` of a known kind."""
+    m = _NAME.match(Path(str(item_name)).name)
+    if m is None or m["family"] not in _KIND_SET:
+        raise ValueError(f"{item_name!r} is not a procedural item name '<index>_<kind>' with a kind of {list(KINDS)}")
+    return m["family"]
 
 
 def check_kinds(kinds: Sequence[str] | None) -> tuple[str, ...]:
     kinds = tuple(KINDS if kinds is None else kinds)
-    unknown = [k for k in kinds if k not in _BUILDERS]
+    unknown = [k for k in kinds if k not in _KIND_SET]
     if unknown or not kinds:
         raise ValueError(f"unknown procedural shape kind(s) {unknown}; choose from {list(KINDS)}")
     return kinds
@@ -133,13 +156,30 @@ def cad_shape(index: int, seed: int = 0, kinds: Sequence[str] | None = None) -> 
     kinds = check_kinds(kinds)
     kind = kinds[index % len(kinds)]
     rng = np.random.default_rng([int(seed), int(index)])
-    solid = _BUILDERS[kind](rng).rotate([float(x) for x in rng.uniform(-30.0, 30.0, 3)])
+    if kind in _BUILDERS:  # an original kind, drawn exactly as before
+        solid = _BUILDERS[kind](rng)
+    else:
+        from topomesh.data.cad.families import build
+
+        solid = build(kind, rng)
+    solid = solid.rotate([float(x) for x in rng.uniform(-30.0, 30.0, 3)])
     mesh = solid.to_mesh()
     verts = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
     faces = np.asarray(mesh.tri_verts, dtype=np.int64)
     if faces.shape[0] == 0:
         raise RuntimeError(f"procedural shape {index} ({kind}, seed {seed}) came out empty")
+    verts, faces = _drop_unused(verts, faces)
     return f"{index:04d}_{kind}", verts, faces
+
+
+def _drop_unused(verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Remove vertices no face uses (manifold3d can leave a few after a revolve), keeping the order."""
+    used = np.zeros(len(verts), dtype=bool)
+    used[faces.ravel()] = True
+    if used.all():
+        return verts, faces
+    remap = np.cumsum(used) - 1
+    return verts[used], remap[faces]
 
 
 def cad_shapes(num: int, seed: int = 0, kinds: Sequence[str] | None = None) -> list[tuple[str, np.ndarray, np.ndarray]]:
