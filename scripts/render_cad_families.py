@@ -52,7 +52,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--round", type=int, default=0, help="which item of each kind: index = kind + round * kinds")
-    ap.add_argument("--size", type=int, default=176, help="tile size in pixels")
+    ap.add_argument("--size", type=int, default=200, help="tile size in pixels")
     ap.add_argument("--cols", type=int, default=8)
     ap.add_argument("--out", type=Path, default=REPO / "docs" / "cad_families.png")
     a = ap.parse_args(argv)
