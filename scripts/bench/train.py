@@ -1,20 +1,43 @@
-"""Training throughput of the Topo-VAE: optimisation steps per second and peak memory per resolution.
+"""Training-step throughput of the Topo-VAE: today's configuration and the new one in the same call.
 
-    python scripts/bench/train.py                          # CPU, res 32 and 64, the default model
-    python scripts/bench/train.py --device cuda            # GPU, res 128 and 256
-    python scripts/bench/train.py --res 32 --steps 10 --override model.encoder.channels=[16,32,32] ...
+    python scripts/bench/train.py                                   # CPU, res 32: today vs new
+    python scripts/bench/train.py --device cuda --res 128           # one GPU: today, new (bf16), new_fp32
+    python scripts/bench/train.py --device cuda --res 128 --configs today new new_compile --batch-size 16
+    python scripts/bench/train.py --data hydra                      # the configured data module instead
 
-Each resolution runs in a fresh process (so that peak RSS is its own): the model and data come from
-the Hydra configs (``conf/train.yaml`` plus ``--override``s), procedural shapes are remeshed at the
-resolution, and after ``--warmup`` steps ``--steps`` full training steps (forward with teacher forcing
-and GT pruning, loss, backward, AdamW) are timed. Peak memory is the process's peak RSS on CPU and
-``torch.cuda.max_memory_allocated`` on CUDA. Prints a table and writes JSON with ``--out``.
+Configurations (``--configs``, overrides of ``conf/train.yaml`` on top of ``--override``):
+
+    today        batch 1, model.sparse_conv_impl=per_offset, model.batched_extraction=false, float32
+    new          batch --batch-size (8), gather-GEMM convolution, batched extraction, and on CUDA
+                 trainer.precision=bf16-mixed (autocast over the network; geometry and losses float32)
+    new_fp32     the new one in float32
+    new_compile  the new one with model.compile=true (torch.compile of the dense MLPs)
+
+Each configuration runs in a fresh process (its own peak memory). A step is what Lightning does per
+batch: move the batch to the device (``--preload`` moves all batches once beforehand, as earlier
+versions of this benchmark did; every step then reuses the GT grids cached on the moved records),
+reseed, forward with teacher forcing and GT pruning, loss, backward, gradient clipping
+(trainer.gradient_clip_val) and the optimizer step. After ``--warmup`` steps, ``--steps`` steps are
+timed; then one step is counted (tensor operations at the dispatcher, about the kernel launches, and
+the operations that make the host wait for the GPU: ``OpCounter``) and
+``--profile-steps`` steps are profiled for the GPU's busy time (the union of its kernel and copy
+intervals). ``cuda_fraction`` is that busy time per step over the timed (unprofiled) time per step.
+Peak memory is ``torch.cuda.max_memory_allocated`` on CUDA and the process's peak RSS on CPU.
+
+Data: ``--data analytic`` (default) makes ``--shapes`` deterministic analytic solids (spheres,
+boxes, tori, unions; ``geometry.shapes``), their GT extracted by FlexiCubes at the resolution and
+``--samples`` area-weighted surface samples with normals as encoder input: torch alone, no remesher.
+``--data hydra`` uses the configured data module (``data.limit=--shapes``: procedural CAD shapes
+remeshed by the configured remesher) as the training run does. Needs hydra (the model comes from the
+configs).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
+import os
 import resource
 import subprocess
 import sys
@@ -22,113 +45,354 @@ import time
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[2]
+if str(REPO / "src") not in sys.path:
+    sys.path.insert(0, str(REPO / "src"))
+
+TODAY = ["model.sparse_conv_impl=per_offset", "model.batched_extraction=false", "model.compile=false",
+         "trainer.precision=32-true"]
+NEW = ["model.sparse_conv_impl=gather_gemm", "model.batched_extraction=true", "model.compile=false"]
+CONFIGS = {
+    "today": (1, TODAY),
+    "new": (None, NEW),  # precision by device (see config_overrides)
+    "new_fp32": (None, [*NEW, "trainer.precision=32-true"]),
+    "new_compile": (None, [*NEW[:2], "model.compile=true"]),
+}
+
+
+def config_overrides(name: str, device: str, batch_size: int) -> tuple[int, list[str]]:
+    bs, ov = CONFIGS[name]
+    ov = list(ov)
+    if name in ("new", "new_compile"):
+        ov.append("trainer.precision=" + ("bf16-mixed" if device.startswith("cuda") else "32-true"))
+    return (bs or batch_size), ov
+
+
+# --- data ---------------------------------------------------------------------------------------
+
+def analytic_sdf(i: int):
+    """The i-th benchmark solid: a signed distance function of [-1, 1]^3 (negative inside)."""
+    import torch
+
+    from topomesh.geometry import shapes
+
+    g = torch.Generator().manual_seed(1000 + i)
+
+    def u(lo, hi, n=None):
+        return (lo + (hi - lo) * torch.rand(n or 1, generator=g, dtype=torch.float64)).tolist()
+
+    kind = i % 4
+    if kind == 0:
+        r, c = u(0.45, 0.7)[0], u(-0.15, 0.15, 3)
+        return lambda p: shapes.sphere(p, r, c)
+    if kind == 1:
+        h, c = u(0.25, 0.6, 3), u(-0.1, 0.1, 3)
+        return lambda p: shapes.box(p, h, c)
+    if kind == 2:
+        a, b = u(0.4, 0.55)[0], u(0.12, 0.25)[0]
+        return lambda p: shapes.torus(p, a, b)
+    r, h = u(0.3, 0.45)[0], u(0.2, 0.4, 3)
+    return lambda p: torch.minimum(shapes.sphere(p, r, (0.25, 0.0, 0.0)), shapes.box(p, h, (-0.2, 0.1, 0.0)))
+
+
+def analytic_sample(i: int, res: int, samples: int):
+    """A ``MeshSample`` of the i-th solid: FlexiCubes GT at ``res`` and surface samples."""
+    import torch
+
+    from topomesh.data.collate import MeshSample
+    from topomesh.geometry import shapes
+    from topomesh.geometry.dmc_grid import dmc_grid_from_mesh
+    from topomesh.geometry.flexicubes import flexicubes, to_unit_cube
+    from topomesh.geometry.grid import SparseGrid
+    from topomesh.geometry.mesh_ops import face_normals
+
+    sdf = analytic_sdf(i)
+    grid = SparseGrid.from_coords(shapes.band_coords(sdf, res, 1.0), res)
+    gt = dmc_grid_from_mesh(flexicubes(grid, shapes.sample_corners(grid, sdf)))
+    mesh = gt.to_mesh()
+    v = mesh.verts.double()
+    fn = face_normals(v, mesh.faces, normalize=False)
+    g = torch.Generator().manual_seed(i)
+    f = torch.multinomial(fn.norm(dim=1), samples, replacement=True, generator=g)
+    w = torch.rand(samples, 2, generator=g, dtype=torch.float64)
+    w = torch.where(w.sum(1, keepdim=True) > 1, 1 - w, w)
+    tri = v[mesh.faces[f]]
+    pts = tri[:, 0] + w[:, :1] * (tri[:, 1] - tri[:, 0]) + w[:, 1:] * (tri[:, 2] - tri[:, 0])
+    pts = to_unit_cube(pts, res).clamp(-1, 1).float()
+    nrm = torch.nn.functional.normalize(fn[f], dim=1).float()
+    return MeshSample(f"analytic_{i:03d}", res, pts, nrm, gt, pts[:1024], nrm[:1024])
+
+
+def make_batches(a, cfg, batch_size: int) -> list:
+    from topomesh.data.collate import collate_meshes
+
+    if a.data == "hydra":
+        from hydra.utils import instantiate
+
+        dm = instantiate(cfg.data)
+        dm.setup("fit")
+        return list(dm.train_dataloader())
+    items = [analytic_sample(i, a.res, a.samples) for i in range(a.shapes)]
+    n = max(1, math.ceil(len(items) / batch_size))  # cycle the items into whole batches
+    return [collate_meshes([items[(k * batch_size + j) % len(items)] for j in range(batch_size)]) for k in range(n)]
+
+
+# --- worker -------------------------------------------------------------------------------------
+
+def compose(a, batch_size: int, overrides: list[str]):
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+
+    cache = Path(a.cache).resolve()
+    ov = [f"paths.root_dir={REPO}", f"paths.output_dir={cache / 'bench-run'}", f"paths.cache_dir={cache}",
+          f"data.res={a.res}", f"data.batch_size={batch_size}", f"data.limit={a.shapes}", "data.holdout=false",
+          f"data.samples={a.samples}", "data.progress=false", *a.override, *overrides]
+    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+        return hydra_compose(config_name="train", overrides=ov)
+
+
+SKIP_OPS = frozenset({"view", "_unsafe_view", "as_strided", "select", "slice", "t", "transpose", "expand", "permute",
+                      "unsqueeze", "squeeze", "alias", "detach", "empty", "empty_strided", "_reshape_alias", "split",
+                      "split_with_sizes", "unbind", "narrow", "lift_fresh", "diagonal", "unfold",
+                      "_local_scalar_dense"})
+WAIT_OPS = frozenset({"_local_scalar_dense", "nonzero", "unique", "_unique2", "unique_dim", "unique_consecutive",
+                      "masked_select"})
+
+
+def waits_on_device(name: str, args, kwargs) -> bool:
+    """Whether an operation would make the host wait for a GPU (read a value, or size its output by the data)."""
+    import torch
+
+    if name in WAIT_OPS:
+        return True
+    if name == "repeat_interleave":
+        return len(args) == 1 and not (kwargs or {}).get("output_size")
+    if name == "index":
+        return any(isinstance(i, torch.Tensor) and i.dtype == torch.bool for i in args[1] if i is not None)
+    return False
+
+
+class OpCounter:
+    """Tensor operations reaching the dispatcher (views and metadata left out: about the kernel
+    launches), and those that make the host wait for a GPU (a value read, or an output whose size
+    depends on the data). On CUDA the waits are counted exactly by ``torch.cuda.set_sync_debug_mode``."""
+
+    def __init__(self, cuda: bool):
+        self.cuda = cuda
+
+    def __enter__(self):
+        import warnings
+
+        import torch
+        from torch.utils._python_dispatch import TorchDispatchMode
+
+        counter = self
+
+        class Mode(TorchDispatchMode):
+            def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+                name = func.overloadpacket.__name__
+                if name not in SKIP_OPS:
+                    counter.ops += 1
+                if not counter.cuda and waits_on_device(name, args, kwargs):
+                    counter.waits += 1
+                return func(*args, **(kwargs or {}))
+
+        self.ops = self.waits = 0
+        self._mode = Mode()
+        self._mode.__enter__()
+        if self.cuda:
+            self._warn = warnings.catch_warnings(record=True)
+            self._caught = self._warn.__enter__()
+            warnings.simplefilter("always")
+            torch.cuda.set_sync_debug_mode("warn")
+        return self
+
+    def __exit__(self, *exc):
+        self._mode.__exit__(*exc)
+        if self.cuda:
+            import torch
+
+            torch.cuda.set_sync_debug_mode("default")
+            self.waits = sum("synchroniz" in str(w.message) for w in self._caught)
+            self._warn.__exit__(*exc)
+
+
+def gpu_busy_us(prof) -> tuple[float, int]:
+    """(union of the device intervals in microseconds, number of device events) of a profile."""
+    from torch.autograd import DeviceType
+
+    iv = sorted((e.time_range.start, e.time_range.end) for e in prof.events() if e.device_type == DeviceType.CUDA)
+    busy, end = 0.0, -math.inf
+    for s, e in iv:
+        if e > end:
+            busy += e - max(s, end)
+            end = e
+    return busy, len(iv)
 
 
 def worker(a) -> dict:
     import torch
-    from hydra import compose, initialize_config_dir
-    from hydra.utils import instantiate
-
-    from topomesh.cli.common import CONF_DIR
 
     torch.set_num_threads(a.threads)
     torch.manual_seed(0)
-    cache = Path(a.cache).resolve()
-    overrides = [f"paths.root_dir={REPO}", f"paths.output_dir={cache / 'bench-run'}", f"paths.cache_dir={cache}",
-                 f"data.res={a.res}", f"data.batch_size={a.batch_size}", f"data.limit={a.shapes}",
-                 "data.holdout=false", "data.samples=4096", "data.progress=false", *a.override]
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = compose(config_name="train", overrides=overrides)
-    dm = instantiate(cfg.data)
-    model = instantiate(cfg.model)
+    batch_size, overrides = config_overrides(a.config, a.device, a.batch_size)
+    cfg = compose(a, batch_size, overrides)
+    from hydra.utils import instantiate
+
     dev = torch.device(a.device)
-    model = model.to(dev).train()
+    model = instantiate(cfg.model).to(dev).train()
     opt = model.optimizer_factory(params=model.parameters())
-    dm.setup("fit")
-    batches = [b.to(dev) for b in dm.train_dataloader()]
-    if dev.type == "cuda":
-        torch.cuda.reset_peak_memory_stats(dev)
+    precision = str(cfg.trainer.precision)
+    autocast = precision.startswith("bf16")
+    clip = cfg.trainer.get("gradient_clip_val")
+    batches = make_batches(a, cfg, batch_size)
+    if a.preload:
+        batches = [b.to(dev) for b in batches]
+    elif dev.type == "cuda" and a.pin:
+        batches = [pin(b) for b in batches]
 
     def step(i):
-        batch = batches[i % len(batches)]
-        out = model(batch, teacher_forcing=True, gt_pruning=True)
-        total, _ = model.loss(out.decoded, batch.gts, out.latent.kl())
+        batch = batches[i % len(batches)].to(dev, non_blocking=True)
+        torch.manual_seed(i)
+        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=autocast):
+            out = model(batch, teacher_forcing=True, gt_pruning=True)
+            total, _ = model.loss(out.decoded, batch.gts, out.latent.kl())
         opt.zero_grad(set_to_none=True)
         total.backward()
+        if clip:
+            torch.nn.utils.clip_grad_norm_(model.parameters(), float(clip))
         opt.step()
-        return float(total.detach())
+        return total.detach()
 
+    def sync():
+        if dev.type == "cuda":
+            torch.cuda.synchronize(dev)
+
+    t0 = time.perf_counter()
     for i in range(a.warmup):
         step(i)
+    sync()
+    warm_s = time.perf_counter() - t0
     if dev.type == "cuda":
-        torch.cuda.synchronize(dev)
+        torch.cuda.reset_peak_memory_stats(dev)
     t0 = time.perf_counter()
     losses = [step(a.warmup + i) for i in range(a.steps)]
-    if dev.type == "cuda":
-        torch.cuda.synchronize(dev)
-    sec = time.perf_counter() - t0
-    if a.profile:
+    sync()
+    sec = (time.perf_counter() - t0) / a.steps
+    with OpCounter(dev.type == "cuda") as oc:
+        step(0)
+    sync()
+    res = {}
+    if a.profile_steps:
         from torch.profiler import ProfilerActivity, profile
 
         acts = [ProfilerActivity.CPU] + ([ProfilerActivity.CUDA] if dev.type == "cuda" else [])
         with profile(activities=acts) as prof:
-            for i in range(3):
+            for i in range(a.profile_steps):
                 step(i)
-        key = "self_cuda_time_total" if dev.type == "cuda" else "self_cpu_time_total"
-        print(f"--- profile of 3 steps, res {a.res} ---", file=sys.stderr)
-        print(prof.key_averages().table(sort_by=key, row_limit=a.profile), file=sys.stderr)
+            sync()
+        if dev.type == "cuda":
+            busy, n_dev = gpu_busy_us(prof)
+            res["cuda_ms_per_step"] = busy / 1e3 / a.profile_steps
+            res["cuda_fraction"] = res["cuda_ms_per_step"] / (sec * 1e3)
+            res["device_events_per_step"] = n_dev / a.profile_steps
+        if a.profile:
+            key = "self_cuda_time_total" if dev.type == "cuda" else "self_cpu_time_total"
+            print(f"--- profile of {a.profile_steps} steps, {a.config}, res {a.res} ---", file=sys.stderr)
+            print(prof.key_averages().table(sort_by=key, row_limit=a.profile), file=sys.stderr)
     peak = (torch.cuda.max_memory_allocated(dev) if dev.type == "cuda"
             else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
     voxels = sum(g.num_voxels for b in batches for g in b.gts) / max(1, sum(len(b) for b in batches))
-    return {"res": a.res, "device": str(dev), "batch_size": a.batch_size, "steps": a.steps,
-            "steps_per_s": a.steps / sec, "s_per_step": sec / a.steps, "peak_mem_mb": peak / 2**20,
-            "mean_gt_voxels": voxels, "params": sum(p.numel() for p in model.parameters()),
-            "threads": a.threads, "final_loss": losses[-1]}
+    return {"config": a.config, "res": a.res, "device": str(dev),
+            "device_name": torch.cuda.get_device_name(dev) if dev.type == "cuda" else "cpu",
+            "batch_size": batch_size, "precision": precision, "overrides": overrides, "data": a.data,
+            "steps": a.steps, "warmup_s": warm_s, "s_per_step": sec, "steps_per_s": 1 / sec,
+            "shapes_per_s": batch_size / sec, **res, "ops_per_step": oc.ops, "waits_per_step": oc.waits,
+            "peak_mem_mb": peak / 2**20, "mean_gt_voxels": voxels,
+            "params": sum(p.numel() for p in model.parameters()), "threads": a.threads,
+            "final_loss": float(losses[-1]), "torch": torch.__version__}
 
+
+def pin(batch):
+    """The batch with its tensors in pinned memory (non-blocking host-to-device copies)."""
+    from dataclasses import replace
+
+    from topomesh.data.collate import MeshBatch
+
+    gts = [replace(g, coords=g.coords.pin_memory(), corner_occ=g.corner_occ.pin_memory(),
+                   verts=g.verts.pin_memory(), split_bits=g.split_bits.pin_memory()) for g in batch.gts]
+    return MeshBatch(batch.points.pin_memory(), batch.normals.pin_memory(), batch.batch.pin_memory(), gts,
+                     list(batch.ids), batch.res, [t.pin_memory() for t in batch.eval_points],
+                     [t.pin_memory() for t in batch.eval_normals], list(batch.padding))
+
+
+# --- driver -------------------------------------------------------------------------------------
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--device", default="cpu")
-    ap.add_argument("--res", type=int, nargs="*", default=None, help="default: 32 64 on CPU, 128 256 on CUDA")
-    ap.add_argument("--steps", type=int, default=5)
-    ap.add_argument("--warmup", type=int, default=2)
-    ap.add_argument("--batch-size", type=int, default=1)
-    ap.add_argument("--shapes", type=int, default=2, help="procedural shapes cycled through")
-    ap.add_argument("--threads", type=int, default=1,
-                    help="torch threads (more threads on shared cores are much slower)")
-    ap.add_argument("--cache", default=str(REPO / "outputs" / "cache"))
-    ap.add_argument("--override", nargs="*", default=[], help="Hydra overrides of conf/train.yaml")
-    ap.add_argument("--profile", type=int, default=0, metavar="ROWS",
-                    help="after timing, print the top ROWS profiler ops of 3 steps (torch.profiler)")
+    ap.add_argument("--res", type=int, default=None, help="default: 32 on CPU, 128 on CUDA")
+    ap.add_argument("--configs", nargs="*", default=None, choices=sorted(CONFIGS),
+                    help="default: today new (CPU); today new new_fp32 (CUDA)")
+    ap.add_argument("--batch-size", type=int, default=8, help="batch of the new configurations")
+    ap.add_argument("--steps", type=int, default=10)
+    ap.add_argument("--warmup", type=int, default=3)
+    ap.add_argument("--profile-steps", type=int, default=3, help="steps profiled for the GPU busy time (0: none)")
+    ap.add_argument("--profile", type=int, default=0, metavar="ROWS", help="also print the top ROWS profiler ops")
+    ap.add_argument("--data", choices=("analytic", "hydra"), default="analytic")
+    ap.add_argument("--shapes", type=int, default=8, help="distinct shapes cycled through")
+    ap.add_argument("--samples", type=int, default=4096, help="encoder surface samples per shape")
+    ap.add_argument("--preload", action="store_true", help="move every batch to the device once, before timing")
+    ap.add_argument("--no-pin", dest="pin", action="store_false", help="CUDA: batches in pageable memory")
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (more on shared cores are slower)")
+    ap.add_argument("--cache", default=str(REPO / "outputs" / "cache"), help="data cache (--data hydra)")
+    ap.add_argument("--override", nargs="*", default=[], help="Hydra overrides of conf/train.yaml for every config")
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON")
+    ap.add_argument("--config", help=argparse.SUPPRESS)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args(argv)
+    cuda = a.device.startswith("cuda")
+    a.res = a.res or (128 if cuda else 32)
     if a.worker:
-        a.res = a.res[0]
         print("RESULT " + json.dumps(worker(a)))
         return 0
-    ress = a.res or ([128, 256] if a.device.startswith("cuda") else [32, 64])
+    names = a.configs or (["today", "new", "new_fp32"] if cuda else ["today", "new"])
     rows = []
-    for r in ress:
-        cmd = [sys.executable, __file__, "--worker", "--device", a.device, "--res", str(r), "--steps", str(a.steps),
-               "--warmup", str(a.warmup), "--batch-size", str(a.batch_size), "--shapes", str(a.shapes),
-               "--threads", str(a.threads), "--cache", a.cache, "--profile", str(a.profile), "--override", *a.override]
-        p = subprocess.run(cmd, capture_output=True, text=True)
+    for name in names:
+        cmd = [sys.executable, __file__, "--worker", "--config", name, "--device", a.device, "--res", str(a.res),
+               "--batch-size", str(a.batch_size), "--steps", str(a.steps), "--warmup", str(a.warmup),
+               "--profile-steps", str(a.profile_steps), "--profile", str(a.profile), "--data", a.data,
+               "--shapes", str(a.shapes), "--samples", str(a.samples), "--threads", str(a.threads),
+               "--cache", a.cache, *(["--preload"] if a.preload else []), *([] if a.pin else ["--no-pin"]),
+               "--override", *a.override]
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")]))
+        p = subprocess.run(cmd, capture_output=True, text=True, env=env)
         if a.profile:
             print(p.stderr[p.stderr.find("--- profile"):])
         line = next((ln for ln in p.stdout.splitlines() if ln.startswith("RESULT ")), None)
         if p.returncode or line is None:
-            print(f"res {r}: failed\n{p.stderr[-3000:]}", file=sys.stderr)
+            print(f"{name}: failed\n{p.stderr[-4000:]}", file=sys.stderr)
             return 1
         rows.append(json.loads(line[7:]))
-    print(f"{'res':>5} {'device':>7} {'batch':>5} {'voxels':>8} {'steps/s':>8} {'s/step':>7} {'peak MB':>9}")
+        print(f"{name}: {rows[-1]['shapes_per_s']:.2f} shapes/s", file=sys.stderr)
+    head = (f"{'config':>12} {'res':>4} {'batch':>5} {'precision':>10} {'voxels':>7} {'steps/s':>8} {'shapes/s':>8} "
+            f"{'cuda ms':>8} {'cuda %':>6} {'ops':>6} {'waits':>5} {'peak MB':>8}")
+    print(head)
     for r in rows:
-        print(f"{r['res']:>5} {r['device']:>7} {r['batch_size']:>5} {r['mean_gt_voxels']:>8.0f} "
-              f"{r['steps_per_s']:>8.3f} {r['s_per_step']:>7.2f} {r['peak_mem_mb']:>9.0f}")
-    print(f"model: {rows[0]['params']:,} parameters; {rows[0]['threads']} threads")
+        cms = f"{r['cuda_ms_per_step']:8.1f}" if "cuda_ms_per_step" in r else f"{'-':>8}"
+        cfr = f"{100 * r['cuda_fraction']:6.0f}" if "cuda_fraction" in r else f"{'-':>6}"
+        print(f"{r['config']:>12} {r['res']:>4} {r['batch_size']:>5} {r['precision']:>10} {r['mean_gt_voxels']:>7.0f} "
+              f"{r['steps_per_s']:>8.3f} {r['shapes_per_s']:>8.2f} {cms} {cfr} {r['ops_per_step']:>6} "
+              f"{r['waits_per_step']:>5} {r['peak_mem_mb']:>8.0f}")
+    base = next((r for r in rows if r["config"] == "today"), None)
+    if base:
+        for r in rows:
+            if r is not base:
+                print(f"{r['config']} / today: {r['shapes_per_s'] / base['shapes_per_s']:.2f}x shapes/s")
+    print(f"device: {rows[0]['device_name']}; model {rows[0]['params']:,} parameters; {rows[0]['threads']} threads; "
+          f"data {a.data}")
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps(rows, indent=2))
+        a.out.write_text(json.dumps(rows, indent=2) + "\n")
     return 0
 
 

@@ -10,6 +10,8 @@ different groupings, as shifted windows do. Each window attends with
 
 from __future__ import annotations
 
+import functools
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -17,14 +19,31 @@ from torch import nn
 from topomesh.models.sparse.tensor import SparseVoxelTensor
 
 
+@functools.lru_cache(maxsize=32)
+def _spread_table(bits: int, device: torch.device) -> torch.Tensor:
+    """(2**bits,) int64: the bits of i moved to positions 3 k (k-th bit -> bit 3 k)."""
+    i = torch.arange(1 << bits, dtype=torch.long)
+    out = torch.zeros_like(i)
+    for k in range(bits):
+        out |= ((i >> k) & 1) << (3 * k)
+    return out.to(device)
+
+
 def morton_code(xyz: torch.Tensor, bits: int) -> torch.Tensor:
     """(N,) Z-order code of non-negative integer points (N, 3) < 2**bits (x in the lowest bit)."""
     xyz = xyz.long()
-    code = torch.zeros(xyz.shape[0], dtype=torch.long, device=xyz.device)
-    for i in range(bits):
-        for a in range(3):
-            code |= ((xyz[:, a] >> i) & 1) << (3 * i + a)
-    return code
+    if bits > 20:
+        raise ValueError(f"at most 20 bits per axis fit a 64-bit code (got {bits})")
+    t = _spread_table(bits, xyz.device)  # a lookup per axis instead of 3 * bits shift-and-mask passes
+    return t[xyz[:, 0]] | (t[xyz[:, 1]] << 1) | (t[xyz[:, 2]] << 2)
+
+
+def serialization_order(x: SparseVoxelTensor) -> torch.Tensor:
+    """(N,) voxel rows sorted by (batch, Morton code). Cached on ``x`` (every window shift uses it)."""
+    if "morton_order" not in x._cache:
+        bits = max(1, (x.res - 1).bit_length())
+        x._cache["morton_order"] = torch.argsort((x.batch << (3 * bits)) | morton_code(x.coords[:, 1:], bits))
+    return x._cache["morton_order"]
 
 
 def serialized_windows(x: SparseVoxelTensor, window_size: int, shift: int = 0):
@@ -40,8 +59,7 @@ def serialized_windows(x: SparseVoxelTensor, window_size: int, shift: int = 0):
     if key in x._cache:
         return x._cache[key]
     dev = x.device
-    bits = max(1, (x.res - 1).bit_length())
-    order = torch.argsort((x.batch << (3 * bits)) | morton_code(x.coords[:, 1:], bits))
+    order = serialization_order(x)
     counts = x.batch_counts()  # (B,)
     start = torch.cumsum(counts, 0) - counts
     b_sorted = x.batch[order]
