@@ -41,7 +41,7 @@ def test_tiling_layout():
     corners = torch.tensor([[0, 0, 0], [16, 16, 16], [16, 0, 7]])
     for b in range(9):
         assert bool((t.tile_of(corners + off[b]) == b).all())
-    assert GridTiling(1, 8).tiled_res == 9 and GridTiling(8, 8).side == 2
+    assert GridTiling(1, 8).tiled_res == 8 and GridTiling(8, 8).side == 2  # one grid: its own tiling
     with pytest.raises(ValueError, match="res 16"):
         t.tile_gts([sdf_gt(res=8)[0]] * 9)
 

@@ -166,6 +166,12 @@ def test_group_norm_equals_dense_group_norm():
 def test_morton_code_bits():
     pts = torch.tensor([[1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1], [2, 0, 0], [3, 3, 3]])
     assert morton_code(pts, 2).tolist() == [1, 2, 4, 7, 8, 63]
+    xyz = torch.randint(0, 1024, (2000, 3), generator=torch.Generator().manual_seed(8))
+    ref = torch.zeros(2000, dtype=torch.long)  # bit by bit: bit i of axis a goes to bit 3 i + a
+    for i in range(10):
+        for a in range(3):
+            ref |= ((xyz[:, a] >> i) & 1) << (3 * i + a)
+    assert torch.equal(morton_code(xyz, 10), ref)
 
 
 @pytest.mark.parametrize("shift", [0, 3])

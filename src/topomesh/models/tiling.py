@@ -11,7 +11,8 @@ tile is the same for all of its points (so keys keep their order inside a tile),
 the tiled grid gives every grid's own extraction: the same vertices, faces and weights, numbered in
 the tiled grid's key order, at positions shifted by the tile offset (rounded to float32 at up to
 ``(m - 1)(r + 1)`` grid units, 258 for 8 grids at 128). The mesh losses match predictions and GT by
-lattice keys, so they run on the tiled prediction against the tiled GT.
+lattice keys, so they run on the tiled prediction against the tiled GT. A single grid is its own
+tiling (same res, no shift), so its tiled extraction is its extraction.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 import torch
 
 from topomesh.geometry.dmc_grid import DMCGrid
+from topomesh.models.targets import on_device
 
 
 @functools.lru_cache(maxsize=64)
@@ -57,7 +59,8 @@ class GridTiling:
 
     @property
     def tiled_res(self) -> int:
-        return self.side * self.stride
+        """The tiled grid's res: ``side * stride``; ``res`` for a single grid (which is its own tiling)."""
+        return self.res if self.batch_size == 1 else self.side * self.stride
 
     def offsets(self, device: torch.device | str) -> torch.Tensor:
         """(B, 3) int64 shift of every grid, in grid units."""
@@ -81,6 +84,8 @@ class GridTiling:
         if bad:
             raise ValueError(f"every GT must have res {self.res} to be tiled, got {bad}")
         dev = gts[0].device if device is None else torch.device(device)
+        if self.batch_size == 1:  # its own tiling: the record itself, with the grid and mesh it has built
+            return on_device(gts[0], dev)
         off = self.offsets(dev)
         coords = torch.cat([g.coords.long().to(dev) + off[b] for b, g in enumerate(gts)])
         verts = torch.cat([g.verts.to(dev) + off[b].to(g.verts.dtype) for b, g in enumerate(gts)])

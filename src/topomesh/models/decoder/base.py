@@ -122,5 +122,7 @@ class FlexiDecoderBase(nn.Module, ABC):
             tiled_teacher = None if teacher is None else tiling.tile_gts(teacher, x.device)
             tiled = self.extract(grid, raw, tiled_teacher, training)
         tiled = dataclasses.replace(tiled, voxel_batch=x.batch, num_items=z.batch_size)
-        return DecoderOutput(None, x, logits, coords, ress, tiled=tiled, tiling=tiling, tiled_gt=tiled_teacher,
+        # a single grid is its own tiling: its shape is the tiled one, not extracted again
+        shapes = [tiled] if z.batch_size == 1 else None
+        return DecoderOutput(shapes, x, logits, coords, ress, tiled=tiled, tiling=tiling, tiled_gt=tiled_teacher,
                              tiled_gt_of=teacher, extract_shapes=per_grid)

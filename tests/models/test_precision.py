@@ -1,0 +1,71 @@
+"""Mixed precision and compilation of the network: bf16 autocast keeps the geometry and the losses in
+float32 and the loss close to the float32 one; the compiled dense parts give the eager result."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from tests.models.synthetic import encoder_points, sdf_gt
+from topomesh.geometry import shapes
+from topomesh.losses import TopoMeshLoss
+from topomesh.models.autoencoder import MeshAutoencoder
+from topomesh.models.compile import compile_dense_parts, dense_parts
+from topomesh.models.decoder import FlexiDecoupledDecoder
+from topomesh.models.encoder import VoxelPointEncoder
+from topomesh.models.latent import DiagonalGaussianLatent
+
+
+def tiny_model():
+    torch.manual_seed(0)
+    enc = VoxelPointEncoder(16, channels=(8, 16, 16), out_channels=16, num_freqs=4, attn_heads=2, depth=1,
+                            num_heads=2, window_size=16)
+    dec = FlexiDecoupledDecoder(8, (16, 16, 8), depth=1, num_heads=2, window_size=16)
+    return MeshAutoencoder(enc, DiagonalGaussianLatent(16, 8), dec)
+
+
+def batch_of(gts):
+    pts, nrm, batch = [], [], []
+    for b, gt in enumerate(gts):
+        p, n = encoder_points(gt)
+        pts.append(p.float())
+        nrm.append(n.float())
+        batch.append(torch.full((p.shape[0],), b))
+    return torch.cat(pts), torch.cat(nrm), torch.cat(batch)
+
+
+def run(model, gts, autocast: bool):
+    with torch.autocast("cpu", dtype=torch.bfloat16, enabled=autocast):
+        out = model(*batch_of(gts), gts=gts, teacher_forcing=True, gt_pruning=True, sample=False)
+        total, terms = TopoMeshLoss()(out.decoded, gts, out.latent.kl())
+    return out, total, terms
+
+
+def test_bf16_autocast_keeps_geometry_float32_and_loss_close():
+    gts = [sdf_gt(res=16)[0], sdf_gt(shapes.torus, res=16)[0]]
+    model = tiny_model().train()
+    _, t32, terms32 = run(model, gts, False)
+    assert bool(torch.isfinite(t32))
+    out, t16, terms16 = run(model, gts, True)
+    tiled = out.decoded.tiled
+    assert tiled.mesh.verts.dtype == torch.float32 and tiled.corner_logits.dtype == torch.float32
+    assert out.latent.mean.dtype == torch.float32 and all(lg.dtype == torch.float32 for lg in out.decoded.prune_logits)
+    assert all(v.dtype == torch.float32 for v in terms16.values())
+    for k in terms32:
+        torch.testing.assert_close(terms16[k], terms32[k], rtol=5e-2, atol=5e-3, msg=k)
+    t16.backward()
+    grads = [p.grad for p in model.parameters()]
+    assert all(g is not None and g.dtype == torch.float32 and bool(torch.isfinite(g).all()) for g in grads)
+
+
+@pytest.mark.slow
+def test_compiled_dense_parts_equal_eager():
+    gts = [sdf_gt(res=16)[0]]
+    model = tiny_model().eval()
+    assert [type(m).__name__ for m in dense_parts(model)] == ["Sequential"] * 3  # point MLP + 2 transformer MLPs
+    with torch.no_grad():
+        ref = run(model, gts, False)[1]
+        assert compile_dense_parts(model) == 3
+        got = run(model, gts, False)[1]
+    torch.testing.assert_close(got, ref, rtol=1e-4, atol=1e-5)
+    assert list(model.state_dict()) == list(tiny_model().state_dict())  # names unchanged by compiling
