@@ -51,12 +51,14 @@ def test_pybullet_source_errors(tmp_path):
         PyBulletSource(root=str(tmp_path))
 
 
+def corpus_sources(shared_meshes) -> dict:
+    return {"cad": {"source": ProceduralSource(12, seed=0), "weight": 2.5},
+            "shared": {"source": MeshFolderSource(str(shared_meshes), include=SHARED), "split": "test"}}
+
+
 @pytest.fixture
 def corpus(shared_meshes):
-    return CorpusSource({
-        "cad": {"source": ProceduralSource(12, seed=0), "weight": 2.5},
-        "shared": {"source": MeshFolderSource(str(shared_meshes), include=SHARED), "split": "test"},
-    }, val_fraction=0.2, test_fraction=0.2)
+    return CorpusSource(corpus_sources(shared_meshes), val_fraction=0.2, test_fraction=0.2)
 
 
 def test_corpus_holds_the_shared_meshes_out_and_labels_items(corpus, tmp_path):
@@ -91,6 +93,17 @@ def test_datamodule_serves_the_corpus_splits(corpus, tmp_path):
     assert len(batch.gts) == 4 and torch.isfinite(batch.points).all()
 
 
+def test_test_split_swaps_the_training_items_into_the_test_loader(corpus, tmp_path, shared_meshes):
+    root = corpus.prepared_root(settings(), tmp_path, progress=False)
+    train = {r["id"] for r in split_by_field(mf.read_manifest(root))["train"]}
+    swapped = CorpusSource(corpus_sources(shared_meshes), val_fraction=0.2, test_fraction=0.2, test_split="train")
+    records = mf.read_manifest(swapped.prepared_root(settings(), tmp_path, progress=False))
+    assert {r["id"] for r in records} == train and all(r["eval_only"] for r in records)
+    parts = split_by_field(records)
+    assert {r["id"] for r in parts["test"]} == train == {r["id"] for r in parts["train"]}
+    assert not any(r["id"].startswith("shared/") for r in records)  # held-out items never serve as training
+
+
 def test_corpus_config_errors():
     with pytest.raises(DataSourceError, match="at least one source"):
         CorpusSource({})
@@ -100,3 +113,5 @@ def test_corpus_config_errors():
         CorpusSource({"a": {"source": ProceduralSource(2), "split": "val"}})
     with pytest.raises(DataSourceError, match="must be a DataSource"):
         CorpusSource({"a": {"source": "cad"}})
+    with pytest.raises(DataSourceError, match="test_split"):
+        CorpusSource({"a": {"source": ProceduralSource(2)}}, test_split="holdout")

@@ -3,6 +3,7 @@
 _target_: topomesh.data.corpus.CorpusSource
 val_fraction: 0.02
 test_fraction: 0.05
+test_split: test   # "train": the test loader serves the training items (the train / held-out gap)
 sources:
   cad:
     weight: 1.0

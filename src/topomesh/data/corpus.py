@@ -102,9 +102,14 @@ class CorpusSource(DataSource):
         sources: name -> {source: a DataSource, weight: float >= 0 (default 1), split: null | "test"
             (hold the whole source out) | "train" (train on all of it)}.
         val_fraction, test_fraction: of each source's items (by hash of the corpus id).
+        test_split: the split that the data module's test loader serves: "test" (the held-out items),
+            or "train" / "val" to score a model on those (the train / held-out gap). Such a corpus is for
+            evaluation only: its records say so (``eval_only``), it lists only that split's items (as
+            "test"), and the held-out items (the shared meshes among them) are left out altogether.
     """
 
-    def __init__(self, sources: Mapping, val_fraction: float = 0.02, test_fraction: float = 0.05):
+    def __init__(self, sources: Mapping, val_fraction: float = 0.02, test_fraction: float = 0.05,
+                 test_split: str = "test"):
         if not sources:
             raise DataSourceError("data.source.sources: a corpus needs at least one source")
         if not (0 <= val_fraction < 1 and 0 <= test_fraction < 1 and val_fraction + test_fraction < 1):
@@ -130,11 +135,17 @@ class CorpusSource(DataSource):
             self.entries[name] = {"source": src, "weight": weight, "split": split}
         if not self.entries:
             raise DataSourceError("data.source.sources: every source was left out")
+        if test_split not in SPLITS:
+            raise DataSourceError(f"data.source.test_split must be one of {SPLITS}, got {test_split!r}")
+        self.test_split = test_split
         self.val_fraction, self.test_fraction = float(val_fraction), float(test_fraction)
 
     def split_of(self, name: str, item_id: str) -> str:
         fixed = self.entries[name]["split"]
-        return fixed if fixed is not None else hash_split(item_id, self.val_fraction, self.test_fraction)
+        split = fixed if fixed is not None else hash_split(item_id, self.val_fraction, self.test_fraction)
+        if self.test_split == "test":
+            return split
+        return "test" if split == self.test_split else None  # evaluation only: that split alone
 
     def copies(self, name: str, item_id: str) -> int:
         """How many times a training item of source ``name`` is listed per epoch (its weight)."""
@@ -150,7 +161,7 @@ class CorpusSource(DataSource):
             root = Path(e["source"].prepared_root(settings, cache_dir, workers=workers, progress=progress))
             prepared.append((name, root, mf.read_manifest(root)))
         key = hashlib.sha256(json.dumps([[n, r.name, len(recs)] for n, r, recs in prepared], sort_keys=True).encode()
-                             + json.dumps([self.val_fraction, self.test_fraction,
+                             + json.dumps([self.val_fraction, self.test_fraction, self.test_split,
                                            {n: [e["weight"], e["split"]] for n, e in self.entries.items()}],
                                           sort_keys=True).encode()).hexdigest()[:16]
         out = cache_dir / "prepared" / "corpus" / f"r{settings.res}-{key}"
@@ -159,8 +170,13 @@ class CorpusSource(DataSource):
             src = self.entries[name]["source"]
             for r in records:
                 cid = f"{name}/{r['id']}"
-                rec = dict(r, id=cid, corpus=name, label=label_of(name, src, str(r["id"])),
-                           split=self.split_of(name, cid), copies=self.copies(name, cid))
+                split = self.split_of(name, cid)
+                if split is None:
+                    continue
+                rec = dict(r, id=cid, corpus=name, label=label_of(name, src, str(r["id"])), split=split,
+                           copies=self.copies(name, cid))
+                if self.test_split != "test":
+                    rec["eval_only"] = True
                 for k in ("dmc", "samples"):
                     rec[k] = os.path.relpath(root / r[k], out)
                 out_records.append(rec)
@@ -175,11 +191,15 @@ class CorpusSource(DataSource):
 
 
 def split_by_field(records: list[dict]) -> dict[str, list[dict]]:
-    """The splits of a corpus manifest: by each record's ``split``, training items repeated by ``copies``."""
+    """The splits of a corpus manifest: by each record's ``split``, training items repeated by ``copies``.
+    An evaluation-only corpus (``CorpusSource.test_split`` != "test") serves its items as every split:
+    nothing trains on it, and the loaders of a Lightning test run need some item in each."""
     parts: dict[str, list[dict]] = {s: [] for s in SPLITS}
     for r in records:
         split = r.get("split")
         if split not in parts:
             raise DataSourceError(f"manifest record {r.get('id')!r} has no valid split ({split!r})")
         parts[split].extend([r] * (int(r.get("copies", 1)) if split == "train" else 1))
+    if records and all(r.get("eval_only") for r in records):
+        parts = {s: parts["test"] for s in SPLITS}
     return parts
