@@ -1,0 +1,250 @@
+"""Mesh -> Topo-Remesh -> encode -> latent -> decode -> mesh, with the shipped (or any) weights.
+
+    model, info = load_autoencoder()                       # the shipped weights, on the CPU
+    rec = reconstruct("part.stl", model, info, res=64, metrics=True)
+    write_mesh("part_rec.obj", rec); save_latent("part.latent.pt", rec)
+
+The input goes through exactly the pipeline of a training item: ``data.prepare.prepare_item``
+remeshes it with the weights' remesher settings and writes its ``.dmc`` record and surface samples
+(into a temporary folder), and ``data.datasets.MeshDataset`` turns them into the encoder's points and
+normals with the weights' ``data`` settings (``points``, ``num_points``, ``samples``, ``seed``), so a
+mesh reconstructed here meets the network as it met its training shapes. The network then decodes
+as in validation: the latent mean, its own pruning and topology, 2 triangles per quad; where its
+pruning dropped a cell of a crossing edge, ``closing`` adds it so that the output is watertight.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from topomesh.data.collate import collate_meshes
+from topomesh.data.datasets import MeshDataset
+from topomesh.data.prepare import Item, PrepareSettings, prepare_item
+from topomesh.geometry.dmc_grid import DMCGrid, dmc_grid_from_mesh
+from topomesh.metrics import MetricSettings, evaluate
+from topomesh.models.autoencoder import MeshAutoencoder
+from topomesh.models.sparse.tensor import SparseVoxelTensor
+from topomesh.pretrained.closing import close_decoded
+from topomesh.pretrained.weights import WeightsInfo, resolve_device, torch_load_safe
+from topomesh.remesh.errors import MeshInputError
+from topomesh.remesh.io import MESH_SUFFIXES, load_mesh
+from topomesh.remesh.pipeline import Remesher
+from topomesh.utils.files import atomic_write
+
+OUTPUT_SUFFIXES = (*MESH_SUFFIXES, ".dmc")
+LATENT_FORMAT = "topomesh.latent"
+REPORTED_METRICS = ("cd", "cd_l2", "f1", "f1_sharp", "anc")
+
+
+@dataclass
+class Reconstruction:
+    """One reconstructed mesh (CPU tensors).
+
+    Attributes:
+        verts: (V, 3) float32 in the input's coordinates.  faces: (F, 3) int64, outward oriented.
+        dmc: the decoded DMC record, holes closed (grid units + world transform; ``topomesh.codec.encode``
+            stores it); ``verts`` and ``faces`` are its mesh.
+        remeshed: the remeshed input record the encoder saw (the training GT of such a shape).
+        latent_coords: (N, 3) int64 latent voxels in [0, latent_res).  latent_feats: (N, C) latent means.
+        latent_res: resolution of the latent grid.  res: resolution of the input and output grids.
+        metrics: CD, CD-L2, F1, F1-Sharp, ANC (and the rest of ``metrics.METRIC_KEYS``) of the
+            reconstruction against the input mesh, when asked for; else None. They include the
+            remesher's envelope offset (``eps`` voxels outward: at 64³ alone it exceeds the F1
+            threshold tau), so ``metrics_remeshed`` is there too:
+        metrics_remeshed: the same against the remeshed input, the network's own error (what the
+            validation and test metrics of training measure).
+        remesh_fidelity: the remeshed input against the input (``metrics.fidelity``), from preparation.
+        timings: seconds of ``prepare`` (load, remesh, sample), ``network``, ``close`` (hole closing and
+            the record), ``metrics`` and ``total``.
+        open_edges: crossing edges of the decoder's own mesh that lacked a cell (its holes).
+        added_voxels: voxels ``closing`` added to close them (0 without closing).
+    """
+
+    verts: torch.Tensor
+    faces: torch.Tensor
+    dmc: DMCGrid
+    remeshed: DMCGrid
+    latent_coords: torch.Tensor
+    latent_feats: torch.Tensor
+    latent_res: int
+    res: int
+    metrics: dict | None = None
+    metrics_remeshed: dict | None = None
+    remesh_fidelity: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    open_edges: int = 0
+    added_voxels: int = 0
+
+    @property
+    def is_empty(self) -> bool:
+        return self.faces.shape[0] == 0
+
+
+def prepare_settings(info: WeightsInfo, res: int, device: str | torch.device = "cpu") -> PrepareSettings:
+    """How an input is remeshed and sampled for these weights at ``res`` (remesh on ``device``)."""
+    remesher = Remesher(res=res, device=str(device), **info.remesher)
+    return PrepareSettings.from_remesher(remesher, res=res, samples=int(info.data["samples"]),
+                                         seed=int(info.data["seed"]))
+
+
+def prepare_input(path, info: WeightsInfo, res: int, device: str | torch.device = "cpu"):
+    """The encoder's input for the mesh file ``path`` at ``res``, as a training item gets it.
+
+    Returns:
+        (sample, record): the ``collate.MeshSample`` (CPU) and the preparation's manifest record.
+    Raises:
+        MeshInputError (a ValueError) for an unusable mesh; ValueError for a failing remesh.
+    """
+    path = Path(path)
+    settings = prepare_settings(info, res, device)
+    data = info.data
+    with tempfile.TemporaryDirectory(prefix="topomesh-reconstruct-") as tmp:
+        rec = prepare_item(Item(id="input", source=str(path)), tmp, settings)
+        if rec.pop("failed", False):
+            cls = MeshInputError if rec.get("error") == "MeshInputError" else ValueError
+            raise cls(rec["reason"])
+        ds = MeshDataset(tmp, [rec], points=data["points"], num_points=data["num_points"],
+                         eval_points=int(data["eval_points"]), seed=int(data["seed"]), cache=False)
+        sample = ds.load(0)
+    return sample, rec
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+@torch.no_grad()
+def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None = None, device=None,
+                metrics: bool = False, close: bool = True) -> Reconstruction:
+    """Reconstruct the mesh file ``path`` through ``model`` (module docstring).
+
+    Args:
+        res: grid resolution, one of ``info.resolutions`` (default ``info.default_res``).
+        device: where the remesh and the network run (default: the model's device; the model is moved there).
+        metrics: also measure the reconstruction against the input mesh with the weights' metric settings.
+        close: close the holes where the decoder pruned a cell of a crossing edge (``closing``), so the
+            output is watertight; False keeps the decoder's mesh as it is.
+    Raises:
+        MeshInputError for an unusable mesh; ValueError for a bad res or device. A network that decodes
+        no surface gives an empty mesh (``Reconstruction.is_empty``), not an error.
+    """
+    res = info.check_res(res)
+    model_dev = next(model.parameters()).device
+    dev = model_dev if device is None else resolve_device(device)
+    if dev != model_dev:
+        model = model.to(dev)
+    model.encoder.check_res(res)
+    t0 = time.perf_counter()
+    in_verts, in_faces = load_mesh(path)  # a clear MeshInputError before anything heavy
+    sample, rec = prepare_input(path, info, res, dev)
+    t1 = time.perf_counter()
+    batch = collate_meshes([sample]).to(dev)
+    was_training = model.training
+    model.eval()
+    try:
+        out = model(batch.points, batch.normals, batch.batch, sample=False, training_mesh=False, res=res)
+    finally:
+        model.train(was_training)
+    _sync(dev)
+    t2 = time.perf_counter()
+    shape = out.decoded.shapes[0]
+    gt = sample.gt
+    open_edges = shape.mesh.topology.num_open_edges
+    if close:
+        record, added = close_decoded(shape.grid, shape.occ, shape.mesh)
+    else:
+        record, added = dmc_grid_from_mesh(shape.mesh), 0
+    dmc = replace(record, origin=gt.origin, voxel_size=gt.voxel_size).to("cpu")
+    t3 = time.perf_counter()
+    mesh = dmc.to_mesh()  # may be empty (an untrained network): metrics then give their worst values
+    verts = gt.to_world(mesh.verts.double()).float()
+    faces = mesh.faces
+    z = out.latent.z
+    result = Reconstruction(verts=verts, faces=faces, dmc=dmc, remeshed=gt, latent_coords=z.coords[:, 1:].cpu(),
+                            latent_feats=out.latent.mean.float().cpu(), latent_res=z.res, res=res,
+                            remesh_fidelity=dict(rec.get("metrics", {})), open_edges=open_edges,
+                            added_voxels=added)
+    if metrics:
+        settings = MetricSettings(**info.metrics)
+        m = evaluate(verts.double(), faces, torch.from_numpy(np.asarray(in_verts, dtype=np.float64)),
+                     torch.from_numpy(np.asarray(in_faces, dtype=np.int64)), settings)
+        result.metrics = {k: float(v) for k, v in m.items()}
+        gm = gt.to_mesh(world=True)
+        m = evaluate(verts.double(), faces, gm.verts.double().cpu(), gm.faces.cpu(), settings)
+        result.metrics_remeshed = {k: float(v) for k, v in m.items()}
+    t4 = time.perf_counter()
+    result.timings = {"prepare": t1 - t0, "network": t2 - t1, "close": t3 - t2, "metrics": t4 - t3,
+                      "total": t4 - t0}
+    return result
+
+
+def check_output_suffix(path) -> str:
+    """The lower-case suffix of an output path if this module writes it, else ValueError."""
+    suffix = Path(path).suffix.lower()
+    if suffix not in OUTPUT_SUFFIXES:
+        raise ValueError(f"unsupported output format {suffix or '(none)'!r} for {path}; use one of "
+                         f"{list(OUTPUT_SUFFIXES)}")
+    return suffix
+
+
+def write_mesh(path, rec: Reconstruction) -> None:
+    """Write the reconstruction: a mesh file by suffix (trimesh), or the DMC record for ``.dmc``."""
+    path = Path(path)
+    suffix = check_output_suffix(path)
+    if suffix == ".dmc":
+        from topomesh import codec
+
+        atomic_write(path, codec.encode(rec.dmc))
+        return
+    import trimesh
+
+    tm = trimesh.Trimesh(rec.verts.double().numpy(), rec.faces.numpy(), process=False)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tm.export(str(path))
+
+
+def save_latent(path, rec: Reconstruction) -> int:
+    """Save the sparse latent with ``torch.save`` of plain tensors: coords (N, 3) int64, feats (N, C)
+    float32 (the latent means), the latent and output resolutions and the world transform. Returns bytes."""
+    import io
+
+    payload = {"format": LATENT_FORMAT, "coords": rec.latent_coords.clone(), "feats": rec.latent_feats.clone(),
+               "latent_res": int(rec.latent_res), "res": int(rec.res),
+               "origin": [float(x) for x in rec.dmc.origin], "voxel_size": float(rec.dmc.voxel_size)}
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    atomic_write(Path(path), buf.getvalue())
+    return buf.tell()
+
+
+def load_latent(path) -> dict:
+    """A latent saved by ``save_latent`` (read with ``weights_only=True``); ValueError if it is not one."""
+    obj = torch_load_safe(path)
+    if not isinstance(obj, dict) or obj.get("format") != LATENT_FORMAT:
+        raise ValueError(f"{path}: not a topomesh latent file")
+    return obj
+
+
+@torch.no_grad()
+def decode_latent(model: MeshAutoencoder, latent: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    """Decode a ``load_latent`` dict: (V, 3) float32 verts in the input's coordinates, (F, 3) faces (CPU)."""
+    dev = next(model.parameters()).device
+    coords = latent["coords"].to(dev)
+    coords4 = torch.cat((torch.zeros_like(coords[:, :1]), coords), dim=1)
+    z = SparseVoxelTensor(coords4, latent["feats"].to(dev, torch.float32), int(latent["latent_res"]), 1)
+    was_training = model.training
+    model.eval()
+    try:
+        mesh = model.decoder(z, training_mesh=False).shapes[0].mesh
+    finally:
+        model.train(was_training)
+    origin = torch.tensor(latent["origin"], dtype=torch.float64)
+    verts = (origin + mesh.verts.double().cpu() * float(latent["voxel_size"])).float()
+    return verts, mesh.faces.cpu()
