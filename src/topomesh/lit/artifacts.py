@@ -10,6 +10,12 @@ import torch
 from topomesh.utils.files import atomic_write
 
 
+def file_stem(item_id: str) -> str:
+    """A file name for an item id: a corpus id's ``/`` (``cad/0012_spur_gear``) becomes ``__``, so every
+    item of a run lands in one folder (where the evaluation report pairs predictions with GTs)."""
+    return str(item_id).replace("/", "__")
+
+
 def save_obj(path, verts: torch.Tensor, faces: torch.Tensor) -> Path:
     """Write verts (V, 3), faces (F, 3) as an OBJ file (atomically); returns the path."""
     path = Path(path)

@@ -15,9 +15,9 @@ quad) and compare with the GT mesh through ``metrics.MeshMetrics``: ``val/cd``, 
 ``val/f1_sharp``, ``val/anc`` (and the rest of ``METRIC_KEYS``), plus ``val/loss``. The first
 ``num_renders`` validation items are written as ``<root>/val/epoch=E-step=S/<id>.{png,obj,glb}``
 (GT | prediction render, predicted mesh) and sent to the loggers that show images or meshes; test
-writes every predicted and GT mesh to ``<root>/test/{pred,gt}/<id>.obj`` for the evaluation report
-(``test_prefix`` renames ``test`` in the folder and the log keys, for multi-resolution evaluation).
-``<root>`` is the trainer's ``default_root_dir``.
+writes every predicted and GT mesh to ``<root>/test/{pred,gt}/<id>.obj`` (an id's ``/`` as ``__``)
+for the evaluation report (``test_prefix`` renames ``test`` in the folder and the log keys, for
+multi-resolution evaluation). ``<root>`` is the trainer's ``default_root_dir``.
 
 Every training step reseeds torch from ``(seed, global_step)``, so the latent noise of step k is the
 same in an uninterrupted and in a resumed run.
@@ -33,7 +33,7 @@ import torch
 from torchmetrics import MeanMetric
 
 from topomesh.data.collate import MeshBatch
-from topomesh.lit.artifacts import log_artifacts, render_comparison, save_glb, save_obj
+from topomesh.lit.artifacts import file_stem, log_artifacts, render_comparison, save_glb, save_obj
 from topomesh.losses import TopoMeshLoss
 from topomesh.metrics import METRIC_KEYS, MeshMetrics
 from topomesh.models.autoencoder import AutoencoderOutput, MeshAutoencoder
@@ -184,10 +184,11 @@ class TopoVAE(L.LightningModule):
         folder = self.root_dir / "val" / f"epoch={self.current_epoch}-step={self.global_step}"
         folder.mkdir(parents=True, exist_ok=True)
         for item, gt, pred in self._renders:
-            png = folder / f"{item}.png"
+            stem = file_stem(item)
+            png = folder / f"{stem}.png"
             png.write_bytes(png_bytes(render_comparison(gt, pred, self.render_size)))
-            save_obj(folder / f"{item}.obj", *pred)
-            glb = save_glb(folder / f"{item}.glb", *pred) if self.export_glb and pred[1].shape[0] else None
+            save_obj(folder / f"{stem}.obj", *pred)
+            glb = save_glb(folder / f"{stem}.glb", *pred) if self.export_glb and pred[1].shape[0] else None
             log_artifacts(self.loggers, f"val/{item}", png, glb, step=self.global_step,
                           caption=f"{item}: GT | prediction, step {self.global_step}")
         self._renders = []
@@ -195,8 +196,8 @@ class TopoVAE(L.LightningModule):
     def test_step(self, batch: MeshBatch, batch_idx: int) -> None:
         root = self.root_dir / self.test_prefix
         for item, gt, pred in self._eval_step(batch, self.test_prefix, self.test_metrics):
-            save_obj(root / "pred" / f"{item}.obj", *pred)
-            save_obj(root / "gt" / f"{item}.obj", *gt)
+            save_obj(root / "pred" / f"{file_stem(item)}.obj", *pred)
+            save_obj(root / "gt" / f"{file_stem(item)}.obj", *gt)
 
     def on_test_epoch_end(self) -> None:
         self._log_metrics(self.test_prefix, self.test_metrics)
