@@ -155,7 +155,7 @@ SKIP_OPS = frozenset({"view", "_unsafe_view", "as_strided", "select", "slice", "
                       "split_with_sizes", "unbind", "narrow", "lift_fresh", "diagonal", "unfold",
                       "_local_scalar_dense"})
 WAIT_OPS = frozenset({"_local_scalar_dense", "nonzero", "unique", "_unique2", "unique_dim", "unique_consecutive",
-                      "masked_select"})
+                      "masked_select", "bincount"})  # CUDA's bincount reads its range back
 
 
 def waits_on_device(name: str, args, kwargs) -> bool:

@@ -112,6 +112,21 @@ def test_conv_under_autocast_runs_in_bfloat16():
         torch.testing.assert_close(y.float(), ref, atol=5e-2, rtol=5e-2)
 
 
+def test_index_counts_and_device_constants(device):
+    from topomesh.geometry import dmc_tables as T
+    from topomesh.geometry.grid import device_const
+    from topomesh.models.sparse.tensor import index_counts
+
+    idx = torch.randint(0, 7, (500,), generator=torch.Generator().manual_seed(9)).to(device)
+    assert torch.equal(index_counts(idx, 9), torch.bincount(idx, minlength=9))
+    assert index_counts(idx, 9, torch.float32).dtype == torch.float32
+    a = device_const(T.EDGE_CORNERS[:, 0], device)
+    assert a is device_const(T.EDGE_CORNERS[:, 0], device) and a.device.type == device.type  # copied once
+    assert a.tolist() == T.EDGE_CORNERS[:, 0].tolist() and device_const(T.EDGE_CORNERS[:, 1], device).tolist() == \
+        T.EDGE_CORNERS[:, 1].tolist()
+    assert device_const([[0, 1], [2, 3]], device).tolist() == [[0, 1], [2, 3]]
+
+
 def test_downsample_mean_max_equal_dense_pooling(device):
     torch.manual_seed(2)
     dense = torch.randn(2, 3, 4, 4, 4, device=device)

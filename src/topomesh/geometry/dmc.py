@@ -17,13 +17,13 @@ from dataclasses import dataclass
 import torch
 
 from topomesh.geometry import dmc_tables as T
-from topomesh.geometry.grid import SparseGrid
+from topomesh.geometry.grid import SparseGrid, device_const
 
 _MAX_ROUNDS = 256
 
 
 def _const(array, device) -> torch.Tensor:
-    return torch.as_tensor(array, dtype=torch.long, device=device)
+    return device_const(array, device)
 
 
 @dataclass(frozen=True)

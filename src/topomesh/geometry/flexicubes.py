@@ -33,7 +33,7 @@ from topomesh.geometry.dmc import (
     triangulate,
     triangulate_fan,
 )
-from topomesh.geometry.grid import SparseGrid
+from topomesh.geometry.grid import SparseGrid, device_const
 
 DECOUPLED_EPS = 1e-6
 
@@ -103,7 +103,7 @@ def edge_crossings(topo: DMCTopology, s: torch.Tensor, alpha: torch.Tensor | Non
     dev = grid.device
     voxel, local = torch.nonzero(topo.edge_group >= 0, as_tuple=True)
     vert = topo.voxel_vert_offset[voxel] + topo.edge_group[voxel, local]
-    ec = torch.as_tensor(T.EDGE_CORNERS, device=dev)[local]  # (M, 2) local corner ids
+    ec = device_const(T.EDGE_CORNERS, dev)[local]  # (M, 2) local corner ids
     ca, cb = grid.voxel_corners[voxel, ec[:, 0]], grid.voxel_corners[voxel, ec[:, 1]]
     x = corner_positions(grid, delta, s.dtype)
     sa, sb = s[ca], s[cb]

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 
 from topomesh.geometry import dmc_tables as T
@@ -23,8 +24,33 @@ from topomesh.geometry import dmc_tables as T
 MAX_RES = 2**20  # keys of (res + 1)^3 * 3 must fit in int64
 
 
+_DEVICE_CONSTS: dict = {}
+
+
+def _freeze(x):
+    return tuple(_freeze(v) for v in x) if isinstance(x, (list, tuple)) else int(x)
+
+
+def device_const(array, device: torch.device | str) -> torch.Tensor:
+    """A constant int64 table (a module-level array, a view of one, or a literal list) on ``device``,
+    copied there once and cached: every copy from the host to a GPU waits for the GPU's queue, so
+    per-call copies of the lookup tables would stall it. The tensor is shared: never modify it."""
+    device = torch.device(device)
+    if isinstance(array, np.ndarray):  # keyed by its memory, which the cache entry keeps alive
+        ai = array.__array_interface__
+        key = (ai["data"][0], array.shape, array.strides, array.dtype.str, device)
+    else:
+        key = (_freeze(array), device)
+    hit = _DEVICE_CONSTS.get(key)
+    if hit is None:
+        if len(_DEVICE_CONSTS) > 4096:  # only constants belong here; never let misuse grow it without bound
+            _DEVICE_CONSTS.clear()
+        hit = _DEVICE_CONSTS[key] = (array, torch.as_tensor(np.asarray(array), dtype=torch.long).to(device))
+    return hit[1]
+
+
 def _const(array, device: torch.device) -> torch.Tensor:
-    return torch.as_tensor(array, dtype=torch.long, device=device)
+    return device_const(array, device)
 
 
 def point_keys(points: torch.Tensor, res: int) -> torch.Tensor:

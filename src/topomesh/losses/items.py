@@ -6,6 +6,7 @@ from __future__ import annotations
 import torch
 
 from topomesh.geometry.grid import SparseGrid
+from topomesh.models.sparse.tensor import index_counts
 
 
 def item_mean(values: torch.Tensor, item: torch.Tensor | None, num_items: int) -> torch.Tensor:
@@ -17,7 +18,7 @@ def item_mean(values: torch.Tensor, item: torch.Tensor | None, num_items: int) -
     if item is None:
         item = torch.zeros(v.shape[0], dtype=torch.long, device=v.device)
     total = v.new_zeros(num_items).index_add(0, item, v.sum(dim=1))
-    count = torch.bincount(item, minlength=num_items).to(v.dtype) * k
+    count = index_counts(item, num_items, v.dtype) * k
     return total / count.clamp(min=1)
 
 

@@ -24,6 +24,7 @@ import torch
 from topomesh.geometry import dmc_tables as T
 from topomesh.geometry.dmc import DMCTopology
 from topomesh.geometry.flexicubes import DMCMesh
+from topomesh.geometry.grid import device_const
 from topomesh.geometry.mesh_ops import face_normals
 from topomesh.losses.items import item_mean, voxel_items
 from topomesh.models.targets import match_keys
@@ -70,10 +71,10 @@ def _triangle_positions(mesh: DMCMesh) -> torch.Tensor:
     dev = mesh.faces.device
     q = mesh.topology.quads.shape[0]
     if mesh.split_02 is None:
-        fan = torch.tensor([[0, 1], [1, 2], [2, 3], [3, 0]], device=dev)
+        fan = device_const([[0, 1], [1, 2], [2, 3], [3, 0]], dev)
         return fan[None].expand(q, -1, -1)
-    d02 = torch.as_tensor(T.QUAD_TRIS_02, device=dev)
-    d13 = torch.as_tensor(T.QUAD_TRIS_13, device=dev)
+    d02 = device_const(T.QUAD_TRIS_02, dev)
+    d13 = device_const(T.QUAD_TRIS_13, dev)
     return torch.where(mesh.split_02[:, None, None], d02[None], d13[None])
 
 
@@ -99,7 +100,7 @@ def match_triangles(mesh: DMCMesh, gt_mesh: DMCMesh) -> tuple[torch.Tensor, torc
     gq = gq[pq]
     pmask = _slot_masks(mesh)[pq]  # (M, T_q)
     gmask = _slot_masks(gt_mesh)[gq]  # (M, 2)
-    pop = torch.tensor(_POPCOUNT4, device=dev)
+    pop = device_const(_POPCOUNT4, dev)
     overlap = pop[pmask[:, :, None] & gmask[:, None, :]]  # (M, T_q, 2)
     j = overlap.argmax(dim=2)  # ties (2-triangle split on the other diagonal) take the first
     per = pmask.shape[1]

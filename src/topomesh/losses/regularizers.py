@@ -10,6 +10,7 @@ from topomesh.geometry.flexicubes import DMCMesh
 from topomesh.geometry.grid import SparseGrid
 from topomesh.losses.items import item_mean, voxel_items
 from topomesh.models.decoder.output import corner_mean
+from topomesh.models.sparse.tensor import index_counts
 
 
 def flexicubes_dev_per_item(mesh: DMCMesh, voxel_batch: torch.Tensor | None = None,
@@ -40,7 +41,7 @@ def corner_consistency_per_item(grid: SparseGrid, voxel_corner_values: Mapping[s
     # the summed deviations: one average for all of them
     v = torch.cat(list(voxel_corner_values.values()), dim=2)  # (N, 8, K total)
     dev = (v - corner_mean(grid, v)[idx]).square().sum(dim=2)  # (N, 8)
-    shared = (torch.bincount(idx.reshape(-1), minlength=grid.num_corners) > 1)[idx]  # (N, 8)
+    shared = (index_counts(idx.reshape(-1), grid.num_corners) > 1)[idx]  # (N, 8)
     items = torch.where(shared, voxel_items(grid, voxel_batch)[:, None], num_items)  # unshared: extra item
     return item_mean(dev.reshape(-1), items.reshape(-1), num_items + 1)[:num_items]
 

@@ -98,8 +98,8 @@ def _gt_fine_keys(gts: Sequence[DMCGrid], band: int) -> torch.Tensor:
     offset of the same radius, so the set after ``unique`` is the same and nothing waits on a mask."""
     res, dev = gts[0].res, gts[0].device
     xyz = torch.cat([g.coords.to(dev) for g in gts]).long()
-    counts = torch.tensor([g.num_voxels for g in gts], device=dev)
-    b = torch.arange(len(gts), device=dev).repeat_interleave(counts, output_size=xyz.shape[0])
+    # batch indices by fills (a tensor of counts would be a host-to-device copy, which waits for a GPU)
+    b = torch.cat([torch.full((g.num_voxels,), i, dtype=torch.long, device=dev) for i, g in enumerate(gts)])
     if band > 0:
         r = torch.arange(-band, band + 1, device=dev)
         off = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)

@@ -10,7 +10,7 @@ import torch
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.geometry.flexicubes import DMCMesh
 from topomesh.geometry.grid import SparseGrid
-from topomesh.models.sparse.tensor import SparseVoxelTensor
+from topomesh.models.sparse.tensor import SparseVoxelTensor, index_counts
 from topomesh.models.tiling import GridTiling
 
 
@@ -18,7 +18,7 @@ def corner_mean(grid: SparseGrid, values: torch.Tensor) -> torch.Tensor:
     """Average per-voxel corner values (N, 8, K) onto the grid's unique corners: (C, K)."""
     n, k = values.shape[0], values.shape[2]
     idx = grid.voxel_corners.reshape(-1)
-    cnt = torch.bincount(idx, minlength=grid.num_corners).to(values.dtype).clamp(min=1)[:, None]
+    cnt = index_counts(idx, grid.num_corners, values.dtype).clamp(min=1)[:, None]
     return values.new_zeros((grid.num_corners, k)).index_add(0, idx, values.reshape(n * 8, k)) / cnt
 
 

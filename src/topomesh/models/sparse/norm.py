@@ -5,7 +5,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from topomesh.models.sparse.tensor import SparseVoxelTensor
+from topomesh.models.sparse.tensor import SparseVoxelTensor, index_counts
 
 
 class SparseLayerNorm(nn.LayerNorm):
@@ -37,7 +37,7 @@ class SparseGroupNorm(nn.Module):
         n, g = x.num_voxels, self.num_groups
         f = x.feats.reshape(n, g, -1)  # (N, G, C/G)
         b = x.batch
-        cnt = (torch.bincount(b, minlength=x.batch_size).to(f.dtype) * f.shape[2]).clamp(min=1)[:, None]  # (B, 1)
+        cnt = (index_counts(b, x.batch_size, f.dtype) * f.shape[2]).clamp(min=1)[:, None]  # (B, 1)
         mean = f.new_zeros((x.batch_size, g)).index_add(0, b, f.sum(dim=2)) / cnt  # (B, G)
         cen = f - mean[b][..., None]
         var = f.new_zeros((x.batch_size, g)).index_add(0, b, (cen * cen).sum(dim=2)) / cnt

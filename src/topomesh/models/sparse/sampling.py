@@ -13,7 +13,8 @@ import torch
 from torch import nn
 
 from topomesh.geometry import dmc_tables as T
-from topomesh.models.sparse.tensor import SparseVoxelTensor, voxel_keys
+from topomesh.geometry.grid import device_const
+from topomesh.models.sparse.tensor import SparseVoxelTensor, index_counts, voxel_keys
 
 
 def parent_index(x: SparseVoxelTensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -37,7 +38,7 @@ def sparse_downsample(x: SparseVoxelTensor, mode: str = "mean") -> SparseVoxelTe
     parents, inv = parent_index(x)
     m = parents.shape[0]
     if mode == "mean":
-        cnt = torch.bincount(inv, minlength=m).to(x.feats.dtype).clamp(min=1)[:, None]
+        cnt = index_counts(inv, m, x.feats.dtype).clamp(min=1)[:, None]
         feats = x.feats.new_zeros((m, x.channels)).index_add(0, inv, x.feats) / cnt
     else:
         idx = inv[:, None].expand(-1, x.channels)
@@ -47,7 +48,7 @@ def sparse_downsample(x: SparseVoxelTensor, mode: str = "mean") -> SparseVoxelTe
 
 def child_coords(coords: torch.Tensor) -> torch.Tensor:
     """(8N, 4) children of voxels (N, 4), parent-major, child c = i + 2 j + 4 k."""
-    off = torch.as_tensor(T.CUBE_CORNERS, dtype=torch.long, device=coords.device)  # (8, 3)
+    off = device_const(T.CUBE_CORNERS, coords.device)  # (8, 3)
     xyz = coords[:, None, 1:] * 2 + off[None]
     b = coords[:, None, :1].expand(-1, 8, -1)
     return torch.cat((b, xyz), dim=-1).reshape(-1, 4)

@@ -43,6 +43,14 @@ def validate_voxel_coords(coords: torch.Tensor, res: int) -> None:
         raise ValueError(f"coords contain {dup} duplicate voxel(s)")
 
 
+def index_counts(index: torch.Tensor, size: int, dtype: torch.dtype = torch.long) -> torch.Tensor:
+    """(size,) occurrences of each value in [0, size) of ``index`` (M,): ``torch.bincount(index,
+    minlength=size)`` without its waits on a GPU (CUDA's bincount reads the smallest and largest index
+    back to the host)."""
+    out = torch.zeros(size, dtype=dtype, device=index.device)
+    return out.index_add_(0, index, torch.ones(index.shape, dtype=dtype, device=index.device))
+
+
 def kernel_offsets(kernel_size: int, device: torch.device) -> torch.Tensor:
     """(K^3, 3) offsets of a cubic kernel, ordered like a ``conv3d`` weight's (kx, ky, kz) axes."""
     if kernel_size % 2 != 1:
@@ -163,7 +171,7 @@ class SparseVoxelTensor:
 
     def batch_counts(self) -> torch.Tensor:
         """(B,) number of voxels of each grid."""
-        return torch.bincount(self.batch, minlength=self.batch_size)
+        return index_counts(self.batch, self.batch_size)
 
     def select(self, mask: torch.Tensor) -> SparseVoxelTensor:
         """The voxels where ``mask`` (N,) bool is True (a fresh cache: the voxel set changes)."""
