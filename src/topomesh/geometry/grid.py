@@ -174,6 +174,13 @@ def _lookup(sorted_keys, perm, coords: torch.Tensor, res: int) -> torch.Tensor:
     return torch.where(found, idx, torch.full_like(idx, -1))
 
 
+# slot of the voxel around each of its local edges: (i, j) = (bu, bv) of the local edge
+_LOCAL_SLOT = np.empty(12, dtype=np.int64)
+for _a in range(3):
+    for _s in range(4):
+        _LOCAL_SLOT[T.SLOT_LOCAL_EDGE[_a, _s]] = _s
+
+
 def _compact(ids: torch.Tensor, size: int) -> tuple[torch.Tensor, torch.Tensor]:
     """Renumber ids in [0, size) densely in increasing order: (new ids like ``ids``, used ids sorted)."""
     used = torch.zeros(size, dtype=torch.bool, device=ids.device)
@@ -204,13 +211,8 @@ def _build(coords: torch.Tensor, res: int) -> SparseGrid:
     edge_corners = torch.empty((e, 2), dtype=torch.long, device=dev)
     edge_corners[voxel_edges.reshape(-1)] = voxel_corners[:, _const(T.EDGE_CORNERS, dev)].reshape(-1, 2)
 
-    # slot of the voxel around each of its local edges: (i, j) = (bu, bv) of the local edge
-    local_slot = torch.empty(12, dtype=torch.long)
-    for a in range(3):
-        for s in range(4):
-            local_slot[T.SLOT_LOCAL_EDGE[a, s]] = s
     edge_voxels = torch.full((e * 4,), -1, dtype=torch.long, device=dev)
-    flat = voxel_edges * 4 + local_slot.to(dev)[None]
+    flat = voxel_edges * 4 + _const(_LOCAL_SLOT, dev)[None]
     edge_voxels[flat.reshape(-1)] = torch.arange(n, device=dev).repeat_interleave(12)
     edge_voxels = edge_voxels.reshape(e, 4)
 
