@@ -14,7 +14,7 @@ test: false          # held-out evaluation is its own step (eval.py / scripts/co
 data:
   res: 32
   batch_size: 8
-  samples: 16384
+  samples: 8192       # surface samples per item (encoder input; evaluation draws eval_points of them)
   eval_points: 4096
   prepare_workers: 8
 
