@@ -3,10 +3,14 @@
     python scripts/bench/train.py                                   # CPU, res 32: today vs new
     python scripts/bench/train.py --device cuda --res 128           # one GPU: today, new (bf16), new_fp32
     python scripts/bench/train.py --device cuda --res 128 --configs today new new_compile --batch-size 16
+    python scripts/bench/train.py --configs today today@8 new@1 new        # both paths at batch 1 and 8
     python scripts/bench/train.py --data hydra                      # the configured data module instead
 
-Configurations (``--configs``, overrides of ``conf/train.yaml`` on top of ``--override``):
+Configurations (``--configs``, overrides of ``conf/train.yaml`` on top of ``--override``; ``name@B``
+sets the batch size):
 
+    baseline     batch 1, the code and configs of ``--baseline-src`` (a checkout of an earlier commit,
+                 e.g. ``git worktree add /tmp/base <commit>``) as they are, float32
     today        batch 1, model.sparse_conv_impl=per_offset, model.batched_extraction=false, float32
     new          batch --batch-size (8), gather-GEMM convolution, batched extraction, and on CUDA
                  trainer.precision=bf16-mixed (autocast over the network; geometry and losses float32)
@@ -22,7 +26,8 @@ timed; then one step is counted (tensor operations at the dispatcher, about the 
 the operations that make the host wait for the GPU: ``OpCounter``) and
 ``--profile-steps`` steps are profiled for the GPU's busy time (the union of its kernel and copy
 intervals). ``cuda_fraction`` is that busy time per step over the timed (unprofiled) time per step.
-Peak memory is ``torch.cuda.max_memory_allocated`` on CUDA and the process's peak RSS on CPU.
+Peak memory is ``torch.cuda.max_memory_allocated`` on CUDA and the process's peak RSS on CPU. On a
+shared machine ``--repeat N`` runs the configurations N times, interleaved, and keeps the fastest.
 
 Data: ``--data analytic`` (default) makes ``--shapes`` deterministic analytic solids (spheres,
 boxes, tori, unions; ``geometry.shapes``), their GT extracted by FlexiCubes at the resolution and
@@ -52,6 +57,7 @@ TODAY = ["model.sparse_conv_impl=per_offset", "model.batched_extraction=false", 
          "trainer.precision=32-true"]
 NEW = ["model.sparse_conv_impl=gather_gemm", "model.batched_extraction=true", "model.compile=false"]
 CONFIGS = {
+    "baseline": (1, ["trainer.precision=32-true"]),  # the code and configs of --baseline-src, as they are
     "today": (1, TODAY),
     "new": (None, NEW),  # precision by device (see config_overrides)
     "new_fp32": (None, [*NEW, "trainer.precision=32-true"]),
@@ -59,12 +65,21 @@ CONFIGS = {
 }
 
 
-def config_overrides(name: str, device: str, batch_size: int) -> tuple[int, list[str]]:
+def parse_config(spec: str) -> tuple[str, int | None]:
+    """``name`` or ``name@B`` (B: the batch size, overriding the configuration's)."""
+    name, _, bs = spec.partition("@")
+    if name not in CONFIGS or (bs and not bs.isdigit()):
+        raise argparse.ArgumentTypeError(f"unknown configuration {spec!r}: one of {sorted(CONFIGS)}, optionally @B")
+    return name, int(bs) if bs else None
+
+
+def config_overrides(spec: str, device: str, batch_size: int) -> tuple[int, list[str]]:
+    name, forced = parse_config(spec)
     bs, ov = CONFIGS[name]
     ov = list(ov)
     if name in ("new", "new_compile"):
         ov.append("trainer.precision=" + ("bf16-mixed" if device.startswith("cuda") else "32-true"))
-    return (bs or batch_size), ov
+    return forced or bs or batch_size, ov
 
 
 # --- data ---------------------------------------------------------------------------------------
@@ -143,10 +158,11 @@ def compose(a, batch_size: int, overrides: list[str]):
     from hydra import initialize_config_dir
 
     cache = Path(a.cache).resolve()
-    ov = [f"paths.root_dir={REPO}", f"paths.output_dir={cache / 'bench-run'}", f"paths.cache_dir={cache}",
+    root = code_root(a)
+    ov = [f"paths.root_dir={root}", f"paths.output_dir={cache / 'bench-run'}", f"paths.cache_dir={cache}",
           f"data.res={a.res}", f"data.batch_size={batch_size}", f"data.limit={a.shapes}", "data.holdout=false",
           f"data.samples={a.samples}", "data.progress=false", *a.override, *overrides]
-    with initialize_config_dir(config_dir=str(REPO / "conf"), version_base="1.3"):
+    with initialize_config_dir(config_dir=str(root / "conf"), version_base="1.3"):
         return hydra_compose(config_name="train", overrides=ov)
 
 
@@ -229,7 +245,13 @@ def gpu_busy_us(prof) -> tuple[float, int]:
     return busy, len(iv)
 
 
+def code_root(a) -> Path:
+    """The checkout whose code and configs a configuration runs: --baseline-src for 'baseline'."""
+    return Path(a.baseline_src).resolve() if parse_config(a.config)[0] == "baseline" else REPO
+
+
 def worker(a) -> dict:
+    sys.path.insert(0, str(code_root(a) / "src"))  # before the first topomesh import
     import torch
 
     torch.set_num_threads(a.threads)
@@ -331,8 +353,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--res", type=int, default=None, help="default: 32 on CPU, 128 on CUDA")
-    ap.add_argument("--configs", nargs="*", default=None, choices=sorted(CONFIGS),
-                    help="default: today new (CPU); today new new_fp32 (CUDA)")
+    ap.add_argument("--configs", nargs="*", default=None,
+                    help=f"of {sorted(CONFIGS)}, each optionally @B for batch B (e.g. today@8); "
+                         "default: today new (CPU), today new new_fp32 (CUDA)")
     ap.add_argument("--batch-size", type=int, default=8, help="batch of the new configurations")
     ap.add_argument("--steps", type=int, default=10)
     ap.add_argument("--warmup", type=int, default=3)
@@ -346,6 +369,10 @@ def main(argv=None) -> int:
     ap.add_argument("--threads", type=int, default=1, help="torch threads (more on shared cores are slower)")
     ap.add_argument("--cache", default=str(REPO / "outputs" / "cache"), help="data cache (--data hydra)")
     ap.add_argument("--override", nargs="*", default=[], help="Hydra overrides of conf/train.yaml for every config")
+    ap.add_argument("--baseline-src", default=None,
+                    help="a checkout of an earlier commit: configuration 'baseline' runs its code and configs")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="run the configurations this many times, interleaved, and keep each one's fastest run")
     ap.add_argument("--out", type=Path, default=None, help="write the results as JSON")
     ap.add_argument("--config", help=argparse.SUPPRESS)
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
@@ -356,13 +383,18 @@ def main(argv=None) -> int:
         print("RESULT " + json.dumps(worker(a)))
         return 0
     names = a.configs or (["today", "new", "new_fp32"] if cuda else ["today", "new"])
-    rows = []
-    for name in names:
+    for spec in names:
+        if parse_config(spec)[0] == "baseline" and not a.baseline_src:
+            ap.error("configuration 'baseline' needs --baseline-src")
+    best: dict[str, dict] = {}
+    runs: dict[str, list[float]] = {}
+    for name in [n for _ in range(a.repeat) for n in names]:
         cmd = [sys.executable, __file__, "--worker", "--config", name, "--device", a.device, "--res", str(a.res),
                "--batch-size", str(a.batch_size), "--steps", str(a.steps), "--warmup", str(a.warmup),
                "--profile-steps", str(a.profile_steps), "--profile", str(a.profile), "--data", a.data,
                "--shapes", str(a.shapes), "--samples", str(a.samples), "--threads", str(a.threads),
                "--cache", a.cache, *(["--preload"] if a.preload else []), *([] if a.pin else ["--no-pin"]),
+               *(["--baseline-src", a.baseline_src] if a.baseline_src else []),
                "--override", *a.override]
         env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src"), os.environ.get("PYTHONPATH", "")]))
         p = subprocess.run(cmd, capture_output=True, text=True, env=env)
@@ -372,8 +404,12 @@ def main(argv=None) -> int:
         if p.returncode or line is None:
             print(f"{name}: failed\n{p.stderr[-4000:]}", file=sys.stderr)
             return 1
-        rows.append(json.loads(line[7:]))
-        print(f"{name}: {rows[-1]['shapes_per_s']:.2f} shapes/s", file=sys.stderr)
+        r = json.loads(line[7:])
+        runs.setdefault(name, []).append(r["shapes_per_s"])
+        if name not in best or r["shapes_per_s"] > best[name]["shapes_per_s"]:
+            best[name] = r
+        print(f"{name}: {r['shapes_per_s']:.2f} shapes/s", file=sys.stderr)
+    rows = [dict(best[n], runs_shapes_per_s=runs[n]) for n in dict.fromkeys(names)]
     head = (f"{'config':>12} {'res':>4} {'batch':>5} {'precision':>10} {'voxels':>7} {'steps/s':>8} {'shapes/s':>8} "
             f"{'cuda ms':>8} {'cuda %':>6} {'ops':>6} {'waits':>5} {'peak MB':>8}")
     print(head)
@@ -383,13 +419,13 @@ def main(argv=None) -> int:
         print(f"{r['config']:>12} {r['res']:>4} {r['batch_size']:>5} {r['precision']:>10} {r['mean_gt_voxels']:>7.0f} "
               f"{r['steps_per_s']:>8.3f} {r['shapes_per_s']:>8.2f} {cms} {cfr} {r['ops_per_step']:>6} "
               f"{r['waits_per_step']:>5} {r['peak_mem_mb']:>8.0f}")
-    base = next((r for r in rows if r["config"] == "today"), None)
+    base = next((r for r in rows if r["config"].startswith(("baseline", "today"))), None)
     if base:
         for r in rows:
             if r is not base:
-                print(f"{r['config']} / today: {r['shapes_per_s'] / base['shapes_per_s']:.2f}x shapes/s")
+                print(f"{r['config']} / {base['config']}: {r['shapes_per_s'] / base['shapes_per_s']:.2f}x shapes/s")
     print(f"device: {rows[0]['device_name']}; model {rows[0]['params']:,} parameters; {rows[0]['threads']} threads; "
-          f"data {a.data}")
+          f"data {a.data}; best of {a.repeat} interleaved run(s) each")
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)
         a.out.write_text(json.dumps(rows, indent=2) + "\n")
