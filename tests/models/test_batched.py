@@ -127,3 +127,20 @@ def test_batched_gt_voxel_sets_equal_a_per_gt_loop(gts):
         gt_voxel_coords(gts, 6)
     with pytest.raises(ValueError, match="share one res"):
         gt_voxel_coords([gts[0], sdf_gt(res=8)[0]], 4)
+
+
+def test_pruning_targets_built_for_gt_pruning_are_reused_by_the_loss(gts):
+    from tests.models.test_precision import batch_of, tiny_model
+    from topomesh.losses import prune_bce
+    from topomesh.models.targets import gt_voxel_key_pyramid
+
+    model = tiny_model().train()
+    out = model(*batch_of(gts), gts=gts, teacher_forcing=True, gt_pruning=True).decoded
+    keys = out.gt_voxel_keys_for(gts)
+    assert keys is not None and out.gt_voxel_keys_for(list(reversed(gts))) is None
+    for k, ref in zip(keys, gt_voxel_key_pyramid(gts, out.prune_res), strict=True):
+        assert torch.equal(k, ref)
+    args = (out.prune_logits, out.prune_coords, out.prune_res, gts)
+    torch.testing.assert_close(prune_bce(*args, keys), prune_bce(*args), rtol=0, atol=0)
+    banded = model(*batch_of(gts), gts=gts, gt_pruning=True, gt_band=1).decoded
+    assert banded.gt_voxel_keys is None  # widened sets are not the loss's targets

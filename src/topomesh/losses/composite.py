@@ -105,7 +105,8 @@ class TopoMeshLoss(nn.Module):
                         per.setdefault(k, []).append(v)
                 terms = {k: torch.stack(v).mean() for k, v in per.items()}
             if decoded.prune_logits:
-                terms["occ"] = prune_bce(decoded.prune_logits, decoded.prune_coords, decoded.prune_res, gts)
+                terms["occ"] = prune_bce(decoded.prune_logits, decoded.prune_coords, decoded.prune_res, gts,
+                                         decoded.gt_voxel_keys_for(gts))
         if kl is not None:
             terms["kl"] = kl
         total = sum(self.weights[k] * v for k, v in terms.items() if self.weights[k] > 0)

@@ -14,7 +14,7 @@ from topomesh.models.targets import gt_voxel_key_pyramid, match_keys
 
 
 def prune_bce(logits: Sequence[torch.Tensor], coords: Sequence[torch.Tensor], resolutions: Sequence[int],
-              gts: Sequence[DMCGrid]) -> torch.Tensor:
+              gts: Sequence[DMCGrid], gt_keys: Sequence[torch.Tensor] | None = None) -> torch.Tensor:
     """Mean over levels of the mean BCE of the keep logits.
 
     Args:
@@ -22,12 +22,16 @@ def prune_bce(logits: Sequence[torch.Tensor], coords: Sequence[torch.Tensor], re
         coords: per level, (M_l, 4) their coordinates (batch, x, y, z).
         resolutions: per level, the children's resolution.
         gts: one GT record per batch grid; a child is a positive when it is (an ancestor of) a GT voxel.
+        gt_keys: ``targets.gt_voxel_key_pyramid(gts, resolutions)`` when the caller has it.
     """
     if not (len(logits) == len(coords) == len(resolutions)):
         raise ValueError("logits, coords and resolutions need one entry per level")
     if not logits:
         raise ValueError("no pruning levels to supervise")
-    gt_keys = gt_voxel_key_pyramid([g for g in gts], list(resolutions))
+    if gt_keys is None:
+        gt_keys = gt_voxel_key_pyramid(list(gts), list(resolutions))
+    elif len(gt_keys) != len(resolutions):
+        raise ValueError(f"gt_keys needs one key set per level ({len(resolutions)}), got {len(gt_keys)}")
     terms = []
     for lg, cc, r, gk in zip(logits, coords, resolutions, gt_keys, strict=True):
         if lg.shape != (cc.shape[0],):

@@ -14,7 +14,7 @@ from topomesh.models.decoder.base import FlexiDecoderBase
 from topomesh.models.decoder.output import DecoderOutput
 from topomesh.models.encoder.voxel_point import VoxelPointEncoder
 from topomesh.models.latent.gaussian import DiagonalGaussianLatent, LatentSample
-from topomesh.models.targets import gt_voxel_pyramid
+from topomesh.models.targets import decode_voxel_keys, gt_voxel_key_pyramid
 
 
 @dataclass
@@ -74,9 +74,13 @@ class MeshAutoencoder(nn.Module):
             raise ValueError(f"every GT must have res {res}, got {sorted({g.res for g in gts})}")
         batch_size = len(gts) if gts is not None else None
         lat = self.latent(self.encoder(points, normals, batch, batch_size, res), sample)
-        keep = None
+        keep = keys = None
         if gt_pruning:
-            keep = gt_voxel_pyramid(gts, self.decoder.level_resolutions(lat.z.res), gt_band)
+            levels = self.decoder.level_resolutions(lat.z.res)
+            keys = gt_voxel_key_pyramid(gts, levels, gt_band)
+            keep = [decode_voxel_keys(k, r) for k, r in zip(keys, levels, strict=True)]
         out = self.decoder(lat.z, keep_coords=keep, teacher=gts if teacher_forcing else None,
                            training_mesh=training_mesh, validate_keep=False)  # keep: built just above
+        if keys is not None and gt_band == 0:  # the pruning loss's targets, built once
+            out.gt_voxel_keys = (list(gts), keys)
         return AutoencoderOutput(out, lat)

@@ -86,7 +86,7 @@ def _check_levels(gts: Sequence[DMCGrid], resolutions: Sequence[int]) -> int:
     return top
 
 
-def _decode_voxel_keys(keys: torch.Tensor, res: int) -> torch.Tensor:
+def decode_voxel_keys(keys: torch.Tensor, res: int) -> torch.Tensor:
     """(M, 4) ``(b, x, y, z)`` of ``sparse.tensor.voxel_keys`` keys (M,)."""
     return torch.stack((keys // res**3, (keys // res**2) % res, (keys // res) % res, keys % res), dim=1)
 
@@ -112,7 +112,7 @@ def _coarsen(fine_keys: torch.Tensor, fine_res: int, res: int) -> torch.Tensor:
     """Sorted unique keys at ``res`` of the parents of voxels with sorted unique keys at ``fine_res``."""
     if res == fine_res:
         return fine_keys
-    c = _decode_voxel_keys(fine_keys, fine_res)
+    c = decode_voxel_keys(fine_keys, fine_res)
     f = fine_res // res
     return torch.unique(voxel_keys(torch.cat((c[:, :1], c[:, 1:] // f), dim=1), res))
 
@@ -128,7 +128,7 @@ def gt_voxel_coords(gts: Sequence[DMCGrid], res: int, band: int = 0) -> torch.Te
     at the finest level marks its ancestors at coarser ones), in key order. ``band`` > 0 first widens
     the GT surface voxels by that many voxels at the GT resolution (the narrow band of GT-guided
     pruning). One pass over the whole batch."""
-    return _decode_voxel_keys(gt_voxel_keys(gts, res, band), res)
+    return decode_voxel_keys(gt_voxel_keys(gts, res, band), res)
 
 
 def gt_voxel_key_pyramid(gts: Sequence[DMCGrid], resolutions: Sequence[int], band: int = 0) -> list[torch.Tensor]:
@@ -141,4 +141,4 @@ def gt_voxel_key_pyramid(gts: Sequence[DMCGrid], resolutions: Sequence[int], ban
 def gt_voxel_pyramid(gts: Sequence[DMCGrid], resolutions: Sequence[int], band: int = 0) -> list[torch.Tensor]:
     """GT voxel sets (see ``gt_voxel_coords``) at each of ``resolutions``."""
     keys = gt_voxel_key_pyramid(gts, resolutions, band)
-    return [_decode_voxel_keys(k, r) for k, r in zip(keys, resolutions, strict=True)]
+    return [decode_voxel_keys(k, r) for k, r in zip(keys, resolutions, strict=True)]

@@ -53,6 +53,10 @@ class DecodedShape:
     num_items: int = 1
 
 
+def _same(a: Sequence, b: Sequence) -> bool:
+    return len(a) == len(b) and all(x is y for x, y in zip(a, b, strict=True))
+
+
 class DecoderOutput:
     """Decoded batch.
 
@@ -66,6 +70,9 @@ class DecoderOutput:
         tiled: batched extraction: the whole batch as one ``DecodedShape`` of the tiled grid
             (``models.tiling``), what the losses read; None on the per-grid path.
         tiling: the ``GridTiling`` of ``tiled``.
+        gt_voxel_keys: ``(gts, keys)``: the GT voxel keys per level (``targets.gt_voxel_key_pyramid``
+            of those GT records, no band) when the caller built them for GT pruning, else None; the
+            pruning loss reuses them (``gt_voxel_keys_for``).
     """
 
     def __init__(self, shapes: Sequence[DecodedShape] | None, voxels: SparseVoxelTensor,
@@ -84,6 +91,7 @@ class DecoderOutput:
         self.prune_logits, self.prune_coords, self.prune_res = list(prune_logits), list(prune_coords), list(prune_res)
         self.tiled, self.tiling = tiled, tiling
         self._tiled_gt, self._tiled_gt_of = tiled_gt, None if tiled_gt_of is None else list(tiled_gt_of)
+        self.gt_voxel_keys: tuple[list[DMCGrid], list[torch.Tensor]] | None = None
 
     @property
     def num_items(self) -> int:
@@ -96,14 +104,18 @@ class DecoderOutput:
             self._shapes = self._extract_shapes()
         return self._shapes
 
+    def gt_voxel_keys_for(self, gts: Sequence[DMCGrid]) -> list[torch.Tensor] | None:
+        """``gt_voxel_keys`` when they were built from these very GT records, else None."""
+        if self.gt_voxel_keys is None or not _same(self.gt_voxel_keys[0], gts):
+            return None
+        return self.gt_voxel_keys[1]
+
     def tiled_gt(self, gts: Sequence[DMCGrid]) -> DMCGrid:
         """The GT records ``gts`` tiled like ``tiled`` (the one teacher forcing built when it was
         built from these very records, so that its grid and mesh are computed once a step)."""
         if self.tiling is None:
             raise ValueError("tiled_gt needs a batched extraction (DecoderOutput.tiled)")
-        same = self._tiled_gt_of is not None and len(self._tiled_gt_of) == len(gts) and all(
-            a is b for a, b in zip(self._tiled_gt_of, gts, strict=True))
-        if not same:
+        if self._tiled_gt_of is None or not _same(self._tiled_gt_of, gts):
             self._tiled_gt = self.tiling.tile_gts(gts, self.tiled.grid.device)
             self._tiled_gt_of = list(gts)
         return self._tiled_gt
