@@ -104,15 +104,17 @@ def main(argv=None) -> int:
         return _fail(f"cannot write the output: {exc}")
     summary = {"input": str(src), "output": args.output, "weights": str(info.path), "res": rec.res,
                "device": str(args.device), "verts": int(rec.verts.shape[0]), "faces": int(rec.faces.shape[0]),
-               "latent_voxels": int(rec.latent_coords.shape[0]), "seconds": rec.timings}
+               "latent_voxels": int(rec.latent_coords.shape[0]), "open_edges": rec.open_edges,
+               "added_voxels": rec.added_voxels, "seconds": rec.timings}
     if args.json:
         print(json.dumps({**summary, "metrics": rec.metrics, "metrics_remeshed": rec.metrics_remeshed,
                           "remesh_fidelity": rec.remesh_fidelity, **({"latent": args.latent} if args.latent else {})},
                          indent=2, sort_keys=True))
         return 0
+    closed = f", {rec.open_edges} open edges closed with {rec.added_voxels} voxels" if rec.open_edges else ""
     print(f"wrote {args.output}: {summary['faces']} triangles at res {rec.res} from {info.path.name} "
-          f"({rec.timings['total']:.2f} s)" + (f"; latent ({summary['latent_voxels']} voxels) in {args.latent}"
-                                               if args.latent else ""))
+          f"({rec.timings['total']:.2f} s{closed})" + (f"; latent ({summary['latent_voxels']} voxels) in {args.latent}"
+                                                       if args.latent else ""))
     if want_metrics:
         for label, m in (("vs input", rec.metrics), ("vs remeshed", rec.metrics_remeshed)):
             print(f"{label:<12s} " + "  ".join(f"{k} {m[k]:.5g}" for k in SHOWN))

@@ -6,8 +6,9 @@ with reference metrics measured on the written file.
 
 The references are reconstructed with the weights as stored (after the float16 rounding, loaded back
 with ``load_autoencoder``), and their metrics against the input meshes go into the file's
-``provenance["reference"]``: one entry per mesh ``{"mesh", "sha256", "res", "device", "faces", "metrics",
-"metrics_remeshed"}`` (against the input, and against the remeshed input: see ``Reconstruction``).
+``provenance["reference"]``: one entry per mesh ``{"mesh", "sha256", "res", "device", "faces", "open_edges",
+"added_voxels", "metrics", "metrics_remeshed"}`` (against the input, and against the remeshed input:
+see ``Reconstruction``).
 Regression tests recompute them and compare; nobody types them in.
 """
 
@@ -57,7 +58,7 @@ def measure_references(path, meshes: Sequence, res: int | None = None, device="c
         mesh = Path(mesh)
         rec = reconstruct(mesh, model, info, res=res, metrics=True)
         out.append({"mesh": mesh.name, "sha256": sha256_file(mesh), "res": rec.res, "device": str(device),
-                    "faces": int(rec.faces.shape[0]),
+                    "faces": int(rec.faces.shape[0]), "open_edges": rec.open_edges, "added_voxels": rec.added_voxels,
                     "metrics": {k: rec.metrics[k] for k in REPORTED_METRICS if k in rec.metrics},
                     "metrics_remeshed": {k: rec.metrics_remeshed[k] for k in REPORTED_METRICS
                                          if k in rec.metrics_remeshed}})

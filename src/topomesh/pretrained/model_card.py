@@ -58,16 +58,18 @@ def model_card(info: WeightsInfo, size: int | None = None) -> str:
     out += ["## Input", "",
             f"Any triangle mesh, remeshed by Topo-Remesh ({', '.join(f'{k}={v}' for k, v in rem.items())}) at one "
             f"of the resolutions {info.resolutions} (default {info.default_res}); the encoder reads "
-            f"{data['samples']} surface {data['points']} with normals"
+            + (f"{data['samples']} surface samples of the remeshed mesh" if data["points"] == "samples"
+               else "the remeshed mesh's vertices") + " with their normals"
             + (f" (subsampled to {data['num_points']})" if data.get("num_points") else "")
-            + f". Trained at res {data['res']}.", ""]
+            + f". Trained at res {', '.join(str(r) for r in train.get('resolutions', [data['res']]))}.", ""]
     out += ["## Training", ""]
     if train.get("data"):
         out.append(f"- data: {json.dumps(train['data'], sort_keys=True)}")
     out.append(f"- data licences: {train.get('data_licences', 'not recorded')}")
     ck = p.get("checkpoint", {})
     for key, label in (("steps", "optimisation steps"), ("epochs", "epochs"), ("shapes_seen", "shapes seen"),
-                       ("hardware", "hardware"), ("gpu_minutes", "GPU minutes"), ("wall_minutes", "wall minutes"),
+                       ("stages", "stages"), ("hardware", "hardware"), ("gpu_minutes", "GPU minutes"),
+                       ("wall_minutes", "wall minutes"),
                        ("curriculum", "curriculum"), ("optimizer", "optimizer")):
         fallback = {"steps": ck.get("global_step"), "epochs": ck.get("epoch")}.get(key)
         value = train.get(key, fallback)

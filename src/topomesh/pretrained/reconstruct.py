@@ -29,6 +29,7 @@ from topomesh.data.prepare import Item, PrepareSettings, prepare_item
 from topomesh.geometry.dmc_grid import DMCGrid, dmc_grid_from_mesh
 from topomesh.metrics import MetricSettings, evaluate
 from topomesh.models.autoencoder import MeshAutoencoder
+from topomesh.models.decoder.output import DecodedShape
 from topomesh.models.sparse.tensor import SparseVoxelTensor
 from topomesh.pretrained.closing import close_decoded
 from topomesh.pretrained.weights import WeightsInfo, resolve_device, torch_load_safe
@@ -115,6 +116,16 @@ def prepare_input(path, info: WeightsInfo, res: int, device: str | torch.device 
     return sample, rec
 
 
+def decoded_record(shape: DecodedShape, close: bool = True) -> tuple[DMCGrid, int, int]:
+    """The DMC record (grid units) of a decoded shape, its holes closed unless ``close`` is False;
+    with the decoder's open edges and the voxels added to close them."""
+    open_edges = shape.mesh.topology.num_open_edges
+    if close:
+        record, added = close_decoded(shape.grid, shape.occ, shape.mesh)
+        return record, open_edges, added
+    return dmc_grid_from_mesh(shape.mesh), open_edges, 0
+
+
 def _sync(device: torch.device) -> None:
     if device.type == "cuda":
         torch.cuda.synchronize(device)
@@ -156,11 +167,7 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
     t2 = time.perf_counter()
     shape = out.decoded.shapes[0]
     gt = sample.gt
-    open_edges = shape.mesh.topology.num_open_edges
-    if close:
-        record, added = close_decoded(shape.grid, shape.occ, shape.mesh)
-    else:
-        record, added = dmc_grid_from_mesh(shape.mesh), 0
+    record, open_edges, added = decoded_record(shape, close)
     dmc = replace(record, origin=gt.origin, voxel_size=gt.voxel_size).to("cpu")
     t3 = time.perf_counter()
     mesh = dmc.to_mesh()  # may be empty (an untrained network): metrics then give their worst values
@@ -233,8 +240,9 @@ def load_latent(path) -> dict:
 
 
 @torch.no_grad()
-def decode_latent(model: MeshAutoencoder, latent: dict) -> tuple[torch.Tensor, torch.Tensor]:
-    """Decode a ``load_latent`` dict: (V, 3) float32 verts in the input's coordinates, (F, 3) faces (CPU)."""
+def decode_latent(model: MeshAutoencoder, latent: dict, close: bool = True) -> tuple[torch.Tensor, torch.Tensor]:
+    """Decode a ``load_latent`` dict as ``reconstruct`` decodes (holes closed unless ``close`` is False):
+    (V, 3) float32 verts in the input's coordinates and (F, 3) faces, on the CPU."""
     dev = next(model.parameters()).device
     coords = latent["coords"].to(dev)
     coords4 = torch.cat((torch.zeros_like(coords[:, :1]), coords), dim=1)
@@ -242,9 +250,11 @@ def decode_latent(model: MeshAutoencoder, latent: dict) -> tuple[torch.Tensor, t
     was_training = model.training
     model.eval()
     try:
-        mesh = model.decoder(z, training_mesh=False).shapes[0].mesh
+        shape = model.decoder(z, training_mesh=False).shapes[0]
     finally:
         model.train(was_training)
+    record, _, _ = decoded_record(shape, close)
+    mesh = record.to("cpu").to_mesh()
     origin = torch.tensor(latent["origin"], dtype=torch.float64)
-    verts = (origin + mesh.verts.double().cpu() * float(latent["voxel_size"])).float()
-    return verts, mesh.faces.cpu()
+    verts = (origin + mesh.verts.double() * float(latent["voxel_size"])).float()
+    return verts, mesh.faces
