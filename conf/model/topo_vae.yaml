@@ -6,7 +6,8 @@ optimizer:
   _partial_: true
   lr: 1.0e-4
   weight_decay: 0.0
-  fused: true   # one kernel for all parameters (CPU and CUDA) instead of ~10 per parameter
+  # torch's default: multi-tensor (foreach) kernels on CUDA. Not fused: Lightning refuses to clip the
+  # gradients of a fused optimizer under mixed precision (trainer.precision=bf16-mixed)
 scheduler: null
 scheduler_interval: step
 # training switches (callbacks of the curriculum change them during training)

@@ -2,4 +2,6 @@ defaults:
   - default
 accelerator: gpu
 devices: 1
-precision: 32-true   # bf16-mixed is untested with the geometry kernels
+# bf16-mixed: autocast over the network only; the decoder's mesh extraction and the losses stay float32
+# (scripts/bench/train.py --device cuda measures both)
+precision: 32-true

@@ -69,3 +69,29 @@ def test_compiled_dense_parts_equal_eager():
         got = run(model, gts, False)[1]
     torch.testing.assert_close(got, ref, rtol=1e-4, atol=1e-5)
     assert list(model.state_dict()) == list(tiny_model().state_dict())  # names unchanged by compiling
+
+
+def test_topovae_speed_switches_give_the_same_step():
+    from functools import partial
+
+    from topomesh.data.collate import MeshSample, collate_meshes
+    from topomesh.lit import TopoVAE
+
+    gts = [sdf_gt(res=16)[0], sdf_gt(shapes.torus, res=16)[0]]
+    samples = []
+    for i, gt in enumerate(gts):
+        p, n = encoder_points(gt)
+        samples.append(MeshSample(str(i), 16, p.float(), n.float(), gt, p[:8].float(), n[:8].float()))
+    batch = collate_meshes(samples)
+    losses = []
+    for impl, batched in (("per_offset", False), ("gather_gemm", True)):
+        net = tiny_model()
+        model = TopoVAE(net.encoder, net.latent, net.decoder, optimizer=partial(torch.optim.AdamW, lr=1e-3),
+                        sparse_conv_impl=impl, batched_extraction=batched)
+        assert {m.impl for m in model.modules() if hasattr(m, "impl")} == {impl}
+        assert model.net.decoder.batched_extraction == batched
+        out = model(batch, teacher_forcing=True, gt_pruning=True, sample=False)
+        losses.append(model.loss(out.decoded, batch.gts, out.latent.kl())[0])
+    torch.testing.assert_close(losses[1], losses[0], rtol=1e-4, atol=1e-5)
+    with pytest.raises(ValueError, match="impl"):
+        TopoVAE(net.encoder, net.latent, net.decoder, sparse_conv_impl="dense")
