@@ -1,0 +1,113 @@
+"""``topomesh-reconstruct``: bad input exits 2 with one clear line on stderr; a good run writes a
+watertight mesh (or a .dmc record), the metrics as JSON and a latent that loads."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import torch
+import trimesh
+
+from tests.helpers import assert_valid_mesh
+from tests.pretrained.test_weights import RAN, Payload
+from topomesh import codec
+from topomesh.cli import reconstruct as cli
+from topomesh.pretrained import load_autoencoder, load_latent
+from topomesh.pretrained.weights import DEFAULT_WEIGHTS
+
+
+@pytest.fixture(scope="module")
+def box(tmp_path_factory):
+    path = tmp_path_factory.mktemp("in") / "box.obj"
+    trimesh.creation.box(extents=(1.0, 0.7, 0.5)).export(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def shipped_info():
+    return load_autoencoder()[1]
+
+
+def _fails(capsys, argv, *words) -> str:
+    assert cli.main([str(a) for a in argv]) == 2, argv
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and err.startswith("topomesh-reconstruct: "), err
+    for w in words:
+        assert w in err, (w, err)
+    return err
+
+
+def test_bad_mesh_inputs(tmp_path, capsys, box):
+    out = tmp_path / "out.obj"
+    _fails(capsys, [tmp_path / "missing.obj", out], "bad input", "missing.obj", "file not found")
+    (tmp_path / "empty.obj").write_bytes(b"")
+    _fails(capsys, [tmp_path / "empty.obj", out], "bad input", "empty file")
+    (tmp_path / "points.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    _fails(capsys, [tmp_path / "points.obj", out], "bad input", "no triangles")
+    (tmp_path / "junk.stl").write_bytes(bytes(range(256)) * 3)
+    _fails(capsys, [tmp_path / "junk.stl", out], "bad input", "junk.stl")
+    (tmp_path / "mesh.xyz").write_text("1 2 3\n")
+    _fails(capsys, [tmp_path / "mesh.xyz", out], "unsupported mesh format", ".xyz")
+    _fails(capsys, [box, tmp_path / "out.txt"], "unsupported output format", ".txt")
+    assert not out.exists()
+
+
+def test_bad_resolutions_and_devices(tmp_path, capsys, box, shipped_info):
+    out = tmp_path / "out.obj"
+    _fails(capsys, [box, out, "--res", "48"], "power of two")
+    too_big = 2 * max(shipped_info.resolutions)
+    _fails(capsys, [box, out, "--res", too_big], f"res {too_big} is not supported", str(shipped_info.resolutions))
+    _fails(capsys, [box, out, "--device", "tpu"], "device")
+    if not torch.cuda.is_available():
+        _fails(capsys, [box, out, "--device", "cuda"], "no CUDA device")
+
+
+def test_bad_weights(tmp_path, capsys, box):
+    out = tmp_path / "out.obj"
+    cut = tmp_path / "cut.pt"
+    cut.write_bytes(DEFAULT_WEIGHTS.read_bytes()[:50_000])
+    _fails(capsys, [box, out, "--ckpt", cut], "bad weights", "not a readable weights file")
+    _fails(capsys, [box, out, "--ckpt", tmp_path / "none.pt"], "bad weights", "not found")
+    evil = tmp_path / "evil.pt"
+    obj = torch.load(DEFAULT_WEIGHTS, weights_only=True)
+    obj["provenance"]["payload"] = Payload()
+    torch.save(obj, evil)
+    _fails(capsys, [box, out, "--ckpt", evil], "bad weights", "refused", "weights_only=True")
+    assert RAN == []
+    lone = tmp_path / "lone.ckpt"
+    torch.save({"pytorch-lightning_version": "2.6", "state_dict": {}}, lone)
+    _fails(capsys, [box, out, "--ckpt", lone], "bad weights", "no config.yaml of its run")
+    assert not out.exists()
+
+
+def test_exit_status_2_from_the_command_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "topomesh.cli.reconstruct", str(tmp_path / "none.stl"),
+                           str(tmp_path / "out.obj")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.strip().splitlines()[-1].startswith("topomesh-reconstruct: bad input:")
+
+
+def test_good_run_writes_a_watertight_mesh_metrics_and_latent(tmp_path, capsys, box, shipped_info):
+    res = min(shipped_info.resolutions)
+    out, lat = tmp_path / "box_rec.ply", tmp_path / "box.latent.pt"
+    assert cli.main([str(box), str(out), "--res", str(res), "--json", "--latent", str(lat)]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["res"] == res and report["faces"] > 0
+    for key in ("metrics", "metrics_remeshed"):
+        assert {"cd", "f1", "f1_sharp", "anc"} <= set(report[key])
+        assert 0.0 <= report[key]["f1"] <= 1.0
+    mesh = trimesh.load(out, process=False)
+    assert_valid_mesh(torch.from_numpy(np.asarray(mesh.vertices)), torch.from_numpy(np.asarray(mesh.faces)),
+                      watertight=True)
+    assert len(mesh.faces) == report["faces"]
+    latent = load_latent(lat)
+    assert latent["coords"].shape[0] == report["latent_voxels"] and latent["res"] == res
+    # the .dmc output holds the same surface
+    assert cli.main([str(box), str(tmp_path / "box_rec.dmc"), "--res", str(res)]) == 0
+    assert "triangles" in capsys.readouterr().out
+    decoded = codec.decode((tmp_path / "box_rec.dmc").read_bytes()).to_mesh(world=True)
+    assert decoded.faces.shape[0] == report["faces"]

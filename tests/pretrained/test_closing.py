@@ -1,0 +1,64 @@
+"""Closing a decoded mesh's holes: a closed input comes back unchanged, a grid with cells removed
+comes back watertight and keeps the vertices of every voxel whose case did not change."""
+
+from __future__ import annotations
+
+import torch
+
+from tests.helpers import assert_valid_mesh
+from topomesh.geometry import SparseGrid, flexicubes, shapes
+from topomesh.pretrained.closing import close_decoded
+
+RES = 16
+
+
+def _decoded(sdf, device, drop: float = 0.0, seed: int = 0):
+    """A band grid of ``sdf`` at RES with a fraction ``drop`` of its voxels removed (the decoder's
+    pruning mistakes), its corner occupancy and inference mesh."""
+    coords = shapes.band_coords(sdf, RES).to(device)
+    if drop:
+        g = torch.Generator().manual_seed(seed)
+        coords = coords[(torch.rand(coords.shape[0], generator=g) >= drop).to(device)]
+    grid = SparseGrid.from_coords(coords, RES)
+    s = shapes.sample_corners(grid, sdf)
+    occ = s < 0
+    return grid, occ, flexicubes(grid, occ=occ, u=s.abs())
+
+
+def _rows(verts: torch.Tensor) -> set[tuple[float, ...]]:
+    return {tuple(round(float(x), 5) for x in v) for v in verts.cpu()}
+
+
+def test_a_closed_mesh_comes_back_unchanged(device):
+    grid, occ, mesh = _decoded(shapes.torus, device)
+    assert mesh.topology.num_open_edges == 0
+    record, added = close_decoded(grid, occ, mesh)
+    assert added == 0
+    closed = record.to_mesh()
+    assert closed.faces.shape == mesh.faces.shape
+    assert _rows(closed.verts) == _rows(mesh.verts)
+    assert {tuple(sorted(_rows(closed.verts[f]))) for f in closed.faces} == \
+        {tuple(sorted(_rows(mesh.verts[f]))) for f in mesh.faces}  # the same triangles
+
+
+def test_removed_cells_are_closed_watertight_keeping_the_decoded_vertices(device):
+    for sdf, seed in ((shapes.torus, 0), (shapes.box, 1), (shapes.two_spheres, 2)):
+        grid, occ, mesh = _decoded(sdf, device, drop=0.15, seed=seed)
+        assert mesh.topology.num_open_edges > 0  # holes
+        record, added = close_decoded(grid, occ, mesh)
+        assert added > 0 and record.device.type == device.type
+        closed = record.to_mesh()
+        assert_valid_mesh(closed.verts, closed.faces, watertight=True)
+        # every decoded vertex stays where the decoder put it (here no voxel's case or rule changes)
+        assert _rows(mesh.verts[torch.unique(mesh.faces)]) <= _rows(closed.verts)
+        # the removed cells had all their corners predicted: closing puts back the surface cells among
+        # them, so the mesh has the triangles of the grid before the removal
+        assert closed.faces.shape == _decoded(sdf, device)[2].faces.shape
+
+
+def test_nothing_decoded_gives_an_empty_record(device):
+    grid = SparseGrid.from_coords(torch.zeros((0, 3), dtype=torch.long, device=device), RES)
+    occ = torch.zeros(0, dtype=torch.bool, device=device)
+    mesh = flexicubes(grid, occ=occ, u=torch.zeros(0, device=device))
+    record, added = close_decoded(grid, occ, mesh)
+    assert added == 0 and record.num_voxels == 0 and record.to_mesh().faces.shape[0] == 0
