@@ -22,8 +22,9 @@ batch: move the batch to the device (``--preload`` moves all batches once before
 versions of this benchmark did; every step then reuses the GT grids cached on the moved records),
 reseed, forward with teacher forcing and GT pruning, loss, backward, gradient clipping
 (trainer.gradient_clip_val) and the optimizer step. After ``--warmup`` steps, ``--steps`` steps are
-timed; then one step is counted (tensor operations at the dispatcher, about the kernel launches, and
-the operations that make the host wait for the GPU: ``OpCounter``) and
+timed; then the forward, loss and backward of one step are counted (tensor operations at the
+dispatcher, about the kernel launches, and the operations that make the host wait for the GPU:
+``OpCounter``; the optimizer is left out, its CPU path reads its step counters) and
 ``--profile-steps`` steps are profiled for the GPU's busy time (the union of its kernel and copy
 intervals). ``cuda_fraction`` is that busy time per step over the timed (unprofiled) time per step.
 Peak memory is ``torch.cuda.max_memory_allocated`` on CUDA and the process's peak RSS on CPU. On a
@@ -40,6 +41,7 @@ configs).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -272,14 +274,15 @@ def worker(a) -> dict:
     elif dev.type == "cuda" and a.pin:
         batches = [pin(b) for b in batches]
 
-    def step(i):
+    def step(i, counter=None):
         batch = batches[i % len(batches)].to(dev, non_blocking=True)
         torch.manual_seed(i)
-        with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=autocast):
-            out = model(batch, teacher_forcing=True, gt_pruning=True)
-            total, _ = model.loss(out.decoded, batch.gts, out.latent.kl())
-        opt.zero_grad(set_to_none=True)
-        total.backward()
+        with counter or contextlib.nullcontext():
+            with torch.autocast(dev.type, dtype=torch.bfloat16, enabled=autocast):
+                out = model(batch, teacher_forcing=True, gt_pruning=True)
+                total, _ = model.loss(out.decoded, batch.gts, out.latent.kl())
+            opt.zero_grad(set_to_none=True)
+            total.backward()
         if clip:
             torch.nn.utils.clip_grad_norm_(model.parameters(), float(clip))
         opt.step()
@@ -300,8 +303,8 @@ def worker(a) -> dict:
     losses = [step(a.warmup + i) for i in range(a.steps)]
     sync()
     sec = (time.perf_counter() - t0) / a.steps
-    with OpCounter(dev.type == "cuda") as oc:
-        step(0)
+    oc = OpCounter(dev.type == "cuda")
+    step(0, oc)
     sync()
     res = {}
     if a.profile_steps:
