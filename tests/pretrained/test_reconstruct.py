@@ -43,9 +43,10 @@ def reference(shipped):
 def test_f1_at_64_stays_within_the_guard_of_the_stored_reference(shared_meshes, reference):
     ref, path, rec = reference
     assert rec.res == 64 and not rec.is_empty
-    for measured, stored in ((rec.metrics, ref["metrics"]), (rec.metrics_remeshed, ref["metrics_remeshed"])):
-        assert measured["f1"] >= stored["f1"] - GUARD, (path.name, measured["f1"], stored["f1"])
-        assert 0.0 <= measured["f1"] <= 1.0 and measured["cd"] > 0
+    # against the input: the fixed ground truth (the remeshed input moves with the remesher's own changes)
+    assert rec.metrics["f1"] >= ref["metrics"]["f1"] - GUARD, (path.name, rec.metrics["f1"], ref["metrics"]["f1"])
+    for m in (rec.metrics, rec.metrics_remeshed):
+        assert 0.0 <= m["f1"] <= 1.0 and 0.0 <= m["f1_sharp"] <= 1.0 and m["cd"] > 0
 
 
 def test_reconstruction_is_watertight_and_in_the_input_frame(shared_meshes, reference, shipped):

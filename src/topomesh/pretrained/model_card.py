@@ -84,7 +84,8 @@ def model_card(info: WeightsInfo, size: int | None = None) -> str:
     if refs:
         out += ["Measured by the export on the weights as stored, against the input mesh and against the "
                 "remeshed input (the network's own error; the first also holds the remesher's envelope offset "
-                "of eps voxels). `tests/pretrained` recomputes them and fails more than 0.05 F1 below.", ""]
+                "of eps voxels). `tests/pretrained` recomputes them and fails more than 0.05 F1 (against the input) "
+                "below.", ""]
         rows = [{"mesh": r["mesh"], "res": r["res"], "against": against, **(r.get(key) or {})}
                 for r in refs for against, key in (("input", "metrics"), ("remeshed", "metrics_remeshed"))]
         out += [*_table(rows, ("mesh", "res", "against", *METRIC_COLUMNS)), ""]
