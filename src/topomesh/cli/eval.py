@@ -1,8 +1,10 @@
-"""``topomesh-evaluate`` / ``python eval.py ckpt_path=...``: test a trained Topo-VAE checkpoint.
+"""``topomesh-evaluate`` / ``python eval.py ckpt_path=...``: test a trained Topo-VAE checkpoint or
+the shipped weights.
 
     python eval.py ckpt_path=outputs/demo/<run>/checkpoints/last.ckpt
     python eval.py experiment=smoke ckpt_path=<a smoke run>/checkpoints/last.ckpt
     python eval.py ckpt_path=... data=mesh_folder data.source.root=/my/meshes data.holdout=false
+    python eval.py ckpt_path=src/topomesh/pretrained/weights/topovae.pt data=mesh_folder data.source.root=DIR
 
 The model, data and remesher settings (and the seed) come from the training run's saved config
 (``<run>/config.yaml`` or ``<run>/.hydra/config.yaml``, the run folder being the checkpoint's
@@ -16,6 +18,10 @@ Runs ``trainer.test`` from the checkpoint (no training callbacks) and writes ``<
 and the evaluation report ``<out>/test/report/report.md`` (renders, bar charts, per-mesh CSV).
 ``eval_resolutions=[32,64]`` (or ``trained``: every stage of the run's progressive schedule) also
 tests the same weights at those resolutions (``test_res<r>/*``).
+
+A shipped weights file (``topomesh.pretrained``, read with ``weights_only``) brings its own network,
+data settings (resolution: its default), remesher and metric settings; ``key=value`` overrides of
+those still apply, and ``data=<option>`` picks the meshes.
 """
 
 from __future__ import annotations
@@ -154,18 +160,64 @@ def eval_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     return cfg
 
 
+def weights_eval_config(cfg: DictConfig, overrides: list[str], info) -> DictConfig:
+    """The config that evaluating a shipped weights file runs: the data settings (resolution: the
+    file's default), remesher and metric settings that came with the weights, under this command's
+    ``key=value`` overrides of them; no callbacks."""
+    groups, values = split_overrides(overrides)
+    given = {o.split("=", 1)[0].lstrip("+~") for o in values}
+    picked = sorted(g for g in groups if g in MODEL_GROUPS)
+    if picked:
+        raise ConfigError(f"{', '.join(f'{g}=...' for g in picked)}: the network comes from the weights file "
+                          f"{cfg.ckpt_path}; override single keys of data / remesher / model.metrics instead")
+    with open_dict(cfg):
+        settings = {"data": {**info.data, "res": info.default_res}, "model.metrics": info.metrics}
+        if "remesher" not in groups:
+            settings["remesher"] = info.remesher
+        for section, values_ in settings.items():
+            for k, v in values_.items():
+                if f"{section}.{k}" not in given and OmegaConf.select(cfg, section) is not None:
+                    OmegaConf.update(cfg, f"{section}.{k}", v, merge=False)
+        info.check_res(int(cfg.data.res))
+        want = cfg.get("eval_resolutions")
+        check_eval_resolutions(want)
+        ress = info.resolutions if want == "trained" else [info.check_res(r) for r in want or []]
+        cfg.eval_resolutions = ress or None
+        cfg.callbacks = None
+    return cfg
+
+
+def weights_model(cfg: DictConfig, net):
+    """A ``TopoVAE`` around a loaded network, with this config's loss and metric settings."""
+    from topomesh.lit import TopoVAE
+
+    return TopoVAE(net.encoder, net.latent, net.decoder, loss=hydra.utils.instantiate(cfg.model.loss),
+                   metrics=OmegaConf.to_container(cfg.model.metrics, resolve=True), num_renders=0,
+                   export_glb=False, seed=int(cfg.seed))
+
+
 def run_eval(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, float]:
-    """Test ``cfg.ckpt_path``; returns the ``test/*`` metrics and writes metrics.json and the report.
+    """Test ``cfg.ckpt_path`` (a Lightning checkpoint of a run, or a shipped ``topomesh.pretrained``
+    weights file); returns the ``test/*`` metrics and writes metrics.json and the report.
     ``overrides``: this command line's Hydra overrides (see :func:`apply_train_config`)."""
+    from topomesh.pretrained.weights import is_weights_file, load_autoencoder
+
     ckpt = Path(str(cfg.ckpt_path))
     if not ckpt.is_file():
         raise ConfigError(f"ckpt_path: checkpoint not found: {ckpt}")
-    cfg = eval_config(cfg, overrides or [])
+    if is_weights_file(ckpt):
+        net, info = load_autoencoder(ckpt, "cpu")
+        cfg = weights_eval_config(cfg, overrides or [], info)
+        restore = None  # the weights are in the model already
+    else:
+        cfg, restore = eval_config(cfg, overrides or []), str(ckpt)
     out = output_dir(cfg)
     OmegaConf.save(cfg, out / "config.yaml")
     datamodule, model, trainer = build(cfg)
+    if restore is None:
+        model = weights_model(cfg, net)
     metrics: dict[str, float] = {}
-    for r in trainer.test(model, datamodule=datamodule, ckpt_path=str(ckpt)):
+    for r in trainer.test(model, datamodule=datamodule, ckpt_path=restore):
         metrics.update(scalars(r))
     # the weights were loaded by the test above
     metrics.update(evaluate_at_resolutions(datamodule, model, trainer, list(cfg.eval_resolutions or [])))

@@ -163,6 +163,15 @@ def _unpickler_reason(message: str) -> str:
     return lines[0] if lines else "unknown error"
 
 
+def is_weights_file(path) -> bool:
+    """Whether ``path`` is a file of this format (not a Lightning checkpoint or anything else)."""
+    try:
+        obj = torch_load_safe(path)
+    except WeightsError:
+        return False
+    return isinstance(obj, dict) and obj.get("format") == FORMAT
+
+
 def read_weights(path) -> dict:
     """The checked contents of a weights file (module docstring); WeightsError otherwise."""
     return _checked(torch_load_safe(path), Path(path))
