@@ -238,7 +238,10 @@ def gpu_busy_us(prof) -> tuple[float, int]:
     """(union of the device intervals in microseconds, number of device events) of a profile."""
     from torch.autograd import DeviceType
 
-    iv = sorted((e.time_range.start, e.time_range.end) for e in prof.events() if e.device_type == DeviceType.CUDA)
+    # kernels, copies and sets on the device timeline; user annotations (the optimizer's record_function
+    # range is mirrored there) span the gaps between their kernels, so they are left out
+    iv = sorted((e.time_range.start, e.time_range.end) for e in prof.events()
+                if e.device_type == DeviceType.CUDA and not getattr(e, "is_user_annotation", False))
     busy, end = 0.0, -math.inf
     for s, e in iv:
         if e > end:
@@ -327,7 +330,9 @@ def worker(a) -> dict:
     peak = (torch.cuda.max_memory_allocated(dev) if dev.type == "cuda"
             else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)
     voxels = sum(g.num_voxels for b in batches for g in b.gts) / max(1, sum(len(b) for b in batches))
-    return {"config": a.config, "res": a.res, "device": str(dev),
+    commit = subprocess.run(["git", "-C", str(code_root(a)), "describe", "--always", "--dirty"], capture_output=True,
+                            text=True).stdout.strip()
+    return {"config": a.config, "commit": commit, "res": a.res, "device": str(dev),
             "device_name": torch.cuda.get_device_name(dev) if dev.type == "cuda" else "cpu",
             "batch_size": batch_size, "precision": precision, "overrides": overrides, "data": a.data,
             "steps": a.steps, "warmup_s": warm_s, "s_per_step": sec, "steps_per_s": 1 / sec,
