@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import pytest
 import torch
 
-REPO = Path(__file__).resolve().parents[1]
+from tests.helpers import meshes_dir
 
 
 def _cuda_param():
@@ -34,14 +33,15 @@ def _single_thread():
     torch.set_num_threads(before)
 
 
-def meshes_dir() -> Path:
-    """Folder of the shared real test meshes: $TOPOMESH_MESHES, else ../shared/meshes beside the repo."""
-    return Path(os.environ.get("TOPOMESH_MESHES", REPO.parent / "shared" / "meshes"))
-
-
 @pytest.fixture
 def shared_meshes() -> Path:
     d = meshes_dir()
     if not (d / "MANIFEST.md").exists():
         pytest.skip(f"shared test meshes not found at {d} (set TOPOMESH_MESHES to their folder)")
     return d
+
+
+@pytest.fixture(scope="session")
+def cache_dir(tmp_path_factory) -> Path:
+    """One procedural / prepared cache for the whole session (items are content-keyed)."""
+    return tmp_path_factory.mktemp("topomesh-cache")

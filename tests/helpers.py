@@ -2,9 +2,19 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import torch
 
 from topomesh.geometry import mesh_ops
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def meshes_dir() -> Path:
+    """Folder of the shared real test meshes: $TOPOMESH_MESHES, else ../shared/meshes beside the repo."""
+    return Path(os.environ.get("TOPOMESH_MESHES", REPO.parent / "shared" / "meshes"))
 
 
 def assert_valid_mesh(verts: torch.Tensor, faces: torch.Tensor, *, watertight: bool = False,

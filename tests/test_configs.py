@@ -12,7 +12,7 @@ from hydra.errors import ConfigCompositionException, MissingConfigException
 from lightning.pytorch.strategies import DDPStrategy
 from omegaconf import OmegaConf
 
-from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_dir is a fixture)
+from tests.lit.cfg import compose_cfg
 from topomesh.callbacks import GTGuidedPruning, ProgressiveResolution, TeacherForcing
 from topomesh.cli.common import CONF_DIR, ConfigError, build, check_config, instantiate_list
 from topomesh.cli.eval import eval_config

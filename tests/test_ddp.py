@@ -15,7 +15,7 @@ import pytest
 import torch
 
 from tests.ddp_probe import DDPProbe, weights_hash
-from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_dir is a fixture)
+from tests.lit.cfg import QUIET, compose_cfg
 from topomesh.cli.eval import run_eval
 from topomesh.cli.train import run_train
 
@@ -41,7 +41,7 @@ def train_ddp(tmp: Path, cache: Path, overrides: list[str] = ()) -> tuple[Path, 
 
 
 @pytest.fixture(scope="module")
-def ddp_run(tmp_path_factory, cache_dir):  # noqa: F811
+def ddp_run(tmp_path_factory, cache_dir):
     return train_ddp(tmp_path_factory.mktemp("ddp"), cache_dir)
 
 
@@ -72,7 +72,7 @@ def test_ddp_ranks_train_on_disjoint_slices_and_end_with_identical_weights(ddp_r
     assert (run / "test" / "report" / "report.md").is_file()
 
 
-def test_ddp_test_metrics_equal_a_single_process_test_of_the_same_weights(ddp_run, tmp_path, cache_dir):  # noqa: F811
+def test_ddp_test_metrics_equal_a_single_process_test_of_the_same_weights(ddp_run, tmp_path, cache_dir):
     """Sharded evaluation with a padding repeat gives the one-process means (metrics and loss)."""
     run, _ = ddp_run
     cfg = compose_cfg("eval", tmp_path, [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", *QUIET[:3]],
@@ -84,7 +84,7 @@ def test_ddp_test_metrics_equal_a_single_process_test_of_the_same_weights(ddp_ru
         assert ddp[f"test/{k}"] == pytest.approx(one[f"test/{k}"], rel=1e-4, abs=1e-6), k
 
 
-def test_ddp_checkpoint_resumes_on_one_process(ddp_run, tmp_path, cache_dir):  # noqa: F811
+def test_ddp_checkpoint_resumes_on_one_process(ddp_run, tmp_path, cache_dir):
     run, probes = ddp_run
     ckpt = run / "checkpoints" / "step0000003.ckpt"  # after 1 of 2 batches per rank in epoch 1
     probe = DDPProbe()
@@ -112,7 +112,7 @@ class _Holder:
         return self._state
 
 
-def test_ddp_progressive_resolution_switches_every_rank_at_the_same_step(tmp_path, cache_dir):  # noqa: F811
+def test_ddp_progressive_resolution_switches_every_rank_at_the_same_step(tmp_path, cache_dir):
     """res 16 -> 32 at step 2: local rank 0 prepares res 32 while rank 1 waits, both train on it."""
     run, probes = train_ddp(tmp_path, cache_dir, ["callbacks=curriculum",
                                                   "callbacks.progressive_resolution.stages=[[0,16],[2,32]]",

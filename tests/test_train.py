@@ -14,7 +14,7 @@ import lightning as L
 import pytest
 import torch
 
-from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_dir is a fixture)
+from tests.lit.cfg import QUIET, compose_cfg
 from topomesh.cli.eval import run_eval
 from topomesh.cli.train import run_train
 
@@ -34,7 +34,7 @@ class LossRecorder(L.Callback):
 
 
 @pytest.fixture(scope="module")
-def smoke_run(tmp_path_factory, cache_dir):  # noqa: F811
+def smoke_run(tmp_path_factory, cache_dir):
     """The smoke experiment, trained and tested once for the tests of this module."""
     tmp = tmp_path_factory.mktemp("smoke")
     cfg = compose_cfg("train", tmp, ["experiment=smoke", *QUIET], cache=cache_dir)
@@ -62,7 +62,7 @@ def test_smoke_training_makes_the_loss_fall_and_writes_artifacts(smoke_run):
     assert json.loads((run / "metrics.json").read_text())["test/cd"] == pytest.approx(metrics["test/cd"])
 
 
-def test_exported_test_meshes_are_in_the_input_coordinates(smoke_run, cache_dir):  # noqa: F811
+def test_exported_test_meshes_are_in_the_input_coordinates(smoke_run, cache_dir):
     import trimesh
 
     from topomesh import codec
@@ -79,7 +79,7 @@ def test_exported_test_meshes_are_in_the_input_coordinates(smoke_run, cache_dir)
     assert abs(pred.bounds - bounds).max() < 4 * codec.decode(dmc.read_bytes()).voxel_size
 
 
-def test_test_from_saved_checkpoint_returns_the_metrics(smoke_run, tmp_path, cache_dir):  # noqa: F811
+def test_test_from_saved_checkpoint_returns_the_metrics(smoke_run, tmp_path, cache_dir):
     run, metrics, _ = smoke_run
     cfg = compose_cfg("eval", tmp_path, [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", *QUIET[:3]],
                       cache=cache_dir)
@@ -93,7 +93,7 @@ def test_test_from_saved_checkpoint_returns_the_metrics(smoke_run, tmp_path, cac
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["test/f1"] == pytest.approx(out["test/f1"])
 
 
-def test_eval_with_the_training_experiment_reproduces_the_test_metrics(smoke_run, tmp_path, cache_dir):  # noqa: F811
+def test_eval_with_the_training_experiment_reproduces_the_test_metrics(smoke_run, tmp_path, cache_dir):
     """python eval.py experiment=smoke ckpt_path=<a smoke run>: the overrides it trained with evaluate too."""
     run, metrics, _ = smoke_run
     overrides = ["experiment=smoke", f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", *QUIET]
@@ -102,7 +102,7 @@ def test_eval_with_the_training_experiment_reproduces_the_test_metrics(smoke_run
         assert out[f"test/{k}"] == pytest.approx(metrics[f"test/{k}"], rel=1e-5, abs=1e-7)
 
 
-def test_eval_on_a_mesh_folder_of_a_run_trained_on_procedural_shapes(smoke_run, tmp_path, cache_dir):  # noqa: F811
+def test_eval_on_a_mesh_folder_of_a_run_trained_on_procedural_shapes(smoke_run, tmp_path, cache_dir):
     """data=mesh_folder replaces the run's procedural source; the run's model and resolution stay."""
     from topomesh.data.procedural import write_cad_shapes
 
@@ -120,7 +120,7 @@ def test_eval_on_a_mesh_folder_of_a_run_trained_on_procedural_shapes(smoke_run, 
 
 
 @pytest.mark.parametrize("ckpt_step", [3, 4])  # the end of epoch 0, and mid-epoch 1
-def test_resume_continues_at_the_same_step_with_the_same_loss(tmp_path, cache_dir, ckpt_step):  # noqa: F811
+def test_resume_continues_at_the_same_step_with_the_same_loss(tmp_path, cache_dir, ckpt_step):
     common = ["experiment=smoke", *QUIET, "test=false", "trainer.max_steps=8", "data.repeat=1",
               "data.limit=3", "trainer.check_val_every_n_epoch=100",
               f"callbacks.model_checkpoint.every_n_train_steps={ckpt_step}", "callbacks.lr_monitor=null"]
@@ -144,7 +144,7 @@ def _cli(args: list[str], tmp: Path, cache: Path, timeout: int = 240, script: st
                           text=True, timeout=timeout)
 
 
-def test_eval_cli_reads_the_run_config_and_applies_overrides(smoke_run, tmp_path, cache_dir):  # noqa: F811
+def test_eval_cli_reads_the_run_config_and_applies_overrides(smoke_run, tmp_path, cache_dir):
     run, metrics, _ = smoke_run
     out = tmp_path / "ev"
     r = _cli([f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", f"hydra.run.dir={out}", "model.metrics.points=2000",
@@ -160,7 +160,7 @@ def test_eval_cli_reads_the_run_config_and_applies_overrides(smoke_run, tmp_path
     assert r.returncode == 2 and "topomesh-evaluate: error: ckpt_path: checkpoint not found" in r.stderr
 
 
-def test_cli_rejects_bad_config_with_a_clear_message(tmp_path, cache_dir):  # noqa: F811
+def test_cli_rejects_bad_config_with_a_clear_message(tmp_path, cache_dir):
     r = _cli(["data.res=48", f"hydra.run.dir={tmp_path / 'r'}"], tmp_path, cache_dir)
     assert r.returncode == 2, r.stderr[-2000:]
     assert "topomesh-train: error: data.res must be a power of two" in r.stderr
@@ -169,7 +169,7 @@ def test_cli_rejects_bad_config_with_a_clear_message(tmp_path, cache_dir):  # no
     assert r.returncode != 0 and "Could not find 'decoder/nope'" in r.stderr
 
 
-def test_multirun_over_decoders_completes(tmp_path, cache_dir):  # noqa: F811
+def test_multirun_over_decoders_completes(tmp_path, cache_dir):
     sweep = tmp_path / "sweep"
     r = _cli(["-m", "decoder=flexi,flexi_decoupled", "experiment=smoke", "trainer.max_steps=2", "test=false",
               "trainer.enable_progress_bar=false", "data.progress=false", f"hydra.sweep.dir={sweep}"],
@@ -183,7 +183,7 @@ def test_multirun_over_decoders_completes(tmp_path, cache_dir):  # noqa: F811
         assert math.isfinite(m["train/loss"])
 
 
-def test_training_on_a_mesh_folder_and_on_its_prepared_folder(tmp_path, cache_dir, shared_meshes):  # noqa: F811
+def test_training_on_a_mesh_folder_and_on_its_prepared_folder(tmp_path, cache_dir, shared_meshes):
     """data=mesh_folder on real meshes (a soup among them), then data=prepared on the cache it made."""
     import shutil
 
@@ -208,7 +208,7 @@ def test_training_on_a_mesh_folder_and_on_its_prepared_folder(tmp_path, cache_di
 
 
 @pytest.mark.slow
-def test_demo_experiment_trains_and_writes_the_report(tmp_path, cache_dir):  # noqa: F811
+def test_demo_experiment_trains_and_writes_the_report(tmp_path, cache_dir):
     """The README's main command (python train.py experiment=demo), about 2-3 minutes on 2 CPU cores."""
     r = _cli(["experiment=demo", f"hydra.run.dir={tmp_path / 'demo'}", "trainer.enable_progress_bar=false"],
              tmp_path, cache_dir, timeout=900)

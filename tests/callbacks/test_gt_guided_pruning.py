@@ -7,13 +7,12 @@ import pytest
 import torch
 
 from tests.callbacks.common import StepRecorder, datamodule, tiny_model, trainer
-from tests.lit.cfg import cache_dir  # noqa: F401  (fixture)
 from topomesh.callbacks import GTGuidedPruning
 from topomesh.geometry.grid import point_keys
 from topomesh.models.targets import gt_voxel_coords, match_keys
 
 
-def _final_voxels_and_band(tmp_path, cache_dir, band):  # noqa: F811
+def _final_voxels_and_band(tmp_path, cache_dir, band):
     model = tiny_model(gt_pruning=False)
     seen = []
     real = model.loss.forward
@@ -30,7 +29,7 @@ def _final_voxels_and_band(tmp_path, cache_dir, band):  # noqa: F811
 
 
 @pytest.mark.parametrize("band", [0, 1])
-def test_training_keeps_the_gt_voxels_and_trains_the_heads(tmp_path, cache_dir, band):  # noqa: F811
+def test_training_keeps_the_gt_voxels_and_trains_the_heads(tmp_path, cache_dir, band):
     grid, gt, occ, model = _final_voxels_and_band(tmp_path, cache_dir, band)
     assert model.gt_pruning is True and model.gt_band == band
     res = grid.res
@@ -44,14 +43,14 @@ def test_training_keeps_the_gt_voxels_and_trains_the_heads(tmp_path, cache_dir, 
     assert occ.requires_grad and float(occ) > 0  # the pruning heads are still supervised
 
 
-def test_until_step_hands_pruning_back_to_the_heads(tmp_path, cache_dir):  # noqa: F811
+def test_until_step_hands_pruning_back_to_the_heads(tmp_path, cache_dir):
     rec = StepRecorder(lambda t, m, b: m.gt_pruning)
     trainer(tmp_path, [GTGuidedPruning(band=1, until_step=2), rec], max_steps=4).fit(
         tiny_model(), datamodule=datamodule(cache_dir))
     assert rec.seen == {0: True, 1: True, 2: False, 3: False}
 
 
-def test_evaluation_uses_the_models_own_heads(cache_dir):  # noqa: F811
+def test_evaluation_uses_the_models_own_heads(cache_dir):
     dm = datamodule(cache_dir)
     dm.setup("fit")
     batch = next(iter(dm.val_dataloader()))

@@ -7,13 +7,13 @@ import math
 
 import pytest
 
-from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_dir is a fixture)
+from tests.lit.cfg import QUIET, compose_cfg
 from topomesh.cli.common import ConfigError
 from topomesh.cli.eval import run_eval
 from topomesh.cli.train import run_train
 
 
-def test_curriculum_run_is_tested_at_every_trained_resolution(tmp_path, cache_dir):  # noqa: F811
+def test_curriculum_run_is_tested_at_every_trained_resolution(tmp_path, cache_dir):
     cfg = compose_cfg("train", tmp_path, ["experiment=smoke", *QUIET, "callbacks=curriculum",
                                           "callbacks.progressive_resolution.stages=[[0,16],[20,32]]",
                                           "eval_resolutions=trained", "callbacks.lr_monitor=null"], cache=cache_dir)
@@ -34,7 +34,7 @@ def test_curriculum_run_is_tested_at_every_trained_resolution(tmp_path, cache_di
         assert out[f"test_res{r}/cd"] == pytest.approx(metrics[f"test_res{r}/cd"], rel=1e-5, abs=1e-7)
 
 
-def test_bad_eval_resolutions(tmp_path, cache_dir):  # noqa: F811
+def test_bad_eval_resolutions(tmp_path, cache_dir):
     cfg = compose_cfg("train", tmp_path, ["experiment=smoke", *QUIET, "eval_resolutions=[12]"],
                       cache=cache_dir)
     with pytest.raises(ConfigError, match="eval_resolutions"):  # before anything is built or trained

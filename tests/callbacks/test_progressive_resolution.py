@@ -8,7 +8,6 @@ import pytest
 import torch
 
 from tests.callbacks.common import StepRecorder, datamodule, tiny_model, trainer
-from tests.lit.cfg import cache_dir  # noqa: F401  (fixture)
 from topomesh.callbacks import ProgressiveResolution
 
 STAGES = [[0, 16], [2, 32], [4, 64]]
@@ -48,7 +47,7 @@ def test_schedule_and_bad_stages():
             ProgressiveResolution(bad)
 
 
-def test_curriculum_switches_at_the_configured_steps(tmp_path, cache_dir):  # noqa: F811
+def test_curriculum_switches_at_the_configured_steps(tmp_path, cache_dir):
     model = tiny_model()
     _spy_decoded_res(model)
     rec, dec = _recorder(), DecodedRes()
@@ -67,7 +66,7 @@ def test_curriculum_switches_at_the_configured_steps(tmp_path, cache_dir):  # no
     assert any(not torch.equal(w1[k], w0[k]) for k in w0)
 
 
-def test_resume_mid_curriculum_matches_an_uninterrupted_run(tmp_path, cache_dir):  # noqa: F811
+def test_resume_mid_curriculum_matches_an_uninterrupted_run(tmp_path, cache_dir):
     def run(root, steps, ckpt=None):
         model = tiny_model()
         rec = _recorder()

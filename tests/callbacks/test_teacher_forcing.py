@@ -5,7 +5,6 @@ from __future__ import annotations
 import pytest
 
 from tests.callbacks.common import StepRecorder, datamodule, tiny_model, trainer
-from tests.lit.cfg import cache_dir  # noqa: F401  (fixture)
 from topomesh.callbacks import TeacherForcing
 
 
@@ -19,7 +18,7 @@ def test_schedules():
         TeacherForcing("linear", end=1.5)
 
 
-def test_linear_decay_drives_the_module_ratio(tmp_path, cache_dir):  # noqa: F811
+def test_linear_decay_drives_the_module_ratio(tmp_path, cache_dir):
     tf = TeacherForcing("linear", start=1.0, end=0.0, decay_steps=4)
     rec = StepRecorder(lambda t, m, b: m.teacher_forcing_ratio)
     model = tiny_model()
@@ -28,7 +27,7 @@ def test_linear_decay_drives_the_module_ratio(tmp_path, cache_dir):  # noqa: F81
     assert model.teacher_forcing_ratio == 0.0
 
 
-def _quad_keys_in_loss(tmp_path, cache_dir, schedule):  # noqa: F811
+def _quad_keys_in_loss(tmp_path, cache_dir, schedule):
     """(predicted quad keys, GT quad keys) of the meshes the loss compared at the first step."""
     model = tiny_model()
     seen = []
@@ -44,7 +43,7 @@ def _quad_keys_in_loss(tmp_path, cache_dir, schedule):  # noqa: F811
     return seen[0]
 
 
-def test_teacher_forcing_changes_the_faces_used_in_the_loss(tmp_path, cache_dir):  # noqa: F811
+def test_teacher_forcing_changes_the_faces_used_in_the_loss(tmp_path, cache_dir):
     pred_on, gt = _quad_keys_in_loss(tmp_path / "on", cache_dir, "always")
     pred_off, gt_off = _quad_keys_in_loss(tmp_path / "off", cache_dir, "off")
     assert gt.numel() > 0 and bool((gt == gt_off).all())

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
 from hydra import compose, initialize_config_dir
 from omegaconf import DictConfig
 
@@ -25,9 +24,3 @@ def compose_cfg(name: str, tmp: Path, overrides: list[str] = (), cache: Path | N
 # overrides that keep a training run tiny and quiet (no wandb, no progress bars)
 QUIET = ["logger=csv", "trainer.enable_progress_bar=false", "trainer.enable_model_summary=false",
          "data.progress=false"]
-
-
-@pytest.fixture(scope="session")
-def cache_dir(tmp_path_factory) -> Path:
-    """One procedural / prepared cache for the whole session (items are content-keyed)."""
-    return tmp_path_factory.mktemp("topomesh-cache")

@@ -7,7 +7,6 @@ from functools import partial
 import pytest
 import torch
 
-from tests.lit.cfg import cache_dir  # noqa: F401  (fixture)
 from topomesh.data.datamodule import MeshDataModule
 from topomesh.data.sources import ProceduralSource
 from topomesh.lit import TopoVAE
@@ -25,7 +24,7 @@ def make_batch(cache, points="vertices"):
 
 
 @pytest.fixture(scope="module")
-def batch(cache_dir):  # noqa: F811
+def batch(cache_dir):
     return make_batch(cache_dir)
 
 
@@ -48,7 +47,7 @@ SINGLE_POINT_VOXEL_PARAMS = {"net.encoder.query", "net.encoder.key.weight", "net
 
 @pytest.mark.parametrize("points", ["samples", "vertices"])
 @pytest.mark.parametrize("cls", [FlexiDecoupledDecoder, FlexiDecoder])
-def test_gradients_reach_every_parameter(cache_dir, cls, points):  # noqa: F811
+def test_gradients_reach_every_parameter(cache_dir, cls, points):
     batch = make_batch(cache_dir, points)
     model = tiny(cls).train()
     loss = model.training_step(batch, 0)

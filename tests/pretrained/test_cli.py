@@ -13,7 +13,7 @@ import torch
 import trimesh
 
 from tests.helpers import assert_valid_mesh
-from tests.pretrained.test_weights import RAN, Payload
+from tests.pretrained.unsafe import RAN, Payload
 from topomesh import codec
 from topomesh.cli import reconstruct as cli
 from topomesh.pretrained import load_autoencoder, load_latent

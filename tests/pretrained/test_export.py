@@ -12,9 +12,9 @@ import torch
 import trimesh
 
 from tests.helpers import assert_valid_mesh
-from tests.lit.cfg import QUIET, cache_dir, compose_cfg  # noqa: F401  (cache_dir is a fixture)
+from tests.lit.cfg import QUIET, compose_cfg
 from tests.pretrained.nets import outputs
-from tests.pretrained.test_weights import RAN, Payload
+from tests.pretrained.unsafe import RAN, Payload
 from topomesh.cli import export_weights
 from topomesh.cli import reconstruct as cli
 from topomesh.cli.train import run_train
@@ -23,7 +23,7 @@ from topomesh.pretrained.weights import WeightsError, load_autoencoder, read_wei
 
 
 @pytest.fixture(scope="module")
-def tiny_run(tmp_path_factory, cache_dir):  # noqa: F811
+def tiny_run(tmp_path_factory, cache_dir):
     """The smoke run (30 steps at res 16, seconds) with its config.yaml and checkpoints/last.ckpt."""
     tmp = tmp_path_factory.mktemp("tiny_run")
     cfg = compose_cfg("train", tmp, ["experiment=smoke", *QUIET, "test=false"], cache=cache_dir)

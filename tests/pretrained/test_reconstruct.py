@@ -25,7 +25,7 @@ def shipped():
 def reference(shipped):
     """The stored reference entry at 64³ whose mesh is among the shared meshes (skips where they are
     absent, as the ``shared_meshes`` fixture does), its path and its reconstruction now."""
-    from tests.conftest import meshes_dir
+    from tests.helpers import meshes_dir
 
     _, info = shipped
     refs = [r for r in info.provenance.get("reference", []) if r["res"] == 64]

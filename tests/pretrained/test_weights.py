@@ -10,6 +10,7 @@ import pytest
 import torch
 
 from tests.pretrained.nets import TINY_NETWORK, outputs, tiny_config, tiny_model
+from tests.pretrained.unsafe import RAN, Payload
 from topomesh.models.autoencoder import MeshAutoencoder
 from topomesh.pretrained import spec
 from topomesh.pretrained.weights import (
@@ -22,20 +23,6 @@ from topomesh.pretrained.weights import (
     save_weights,
     update_provenance,
 )
-
-RAN = []
-
-
-def _record_call():
-    RAN.append("unpickled code ran")
-    return {}
-
-
-class Payload:
-    """A custom class: unpickling it would run ``_record_call``."""
-
-    def __reduce__(self):
-        return _record_call, ()
 
 
 def test_shipped_weights_are_plain_tensors_and_rebuild_the_network():

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from tests.conftest import meshes_dir
+from tests.helpers import meshes_dir
 from tests.remesh.conftest import check_closed, num_components
 from topomesh.metrics.fidelity import fidelity
 from topomesh.remesh.io import load_mesh
