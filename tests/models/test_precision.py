@@ -95,3 +95,8 @@ def test_topovae_speed_switches_give_the_same_step():
     torch.testing.assert_close(losses[1], losses[0], rtol=1e-4, atol=1e-5)
     with pytest.raises(ValueError, match="impl"):
         TopoVAE(net.encoder, net.latent, net.decoder, sparse_conv_impl="dense")
+    from topomesh.losses.render import RenderLoss
+
+    assert TopoMeshLoss().supports_tiled and not RenderLoss().supports_tiled
+    render = TopoVAE(net.encoder, net.latent, net.decoder, loss=RenderLoss(), batched_extraction=True)
+    assert not render.net.decoder.batched_extraction  # scored per shape: decoded per shape

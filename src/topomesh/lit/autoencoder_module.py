@@ -59,7 +59,7 @@ class TopoVAE(L.LightningModule):
         sparse_conv_impl: 'gather_gemm' (one gather and GEMM per layer) or 'per_offset' (one per
             kernel offset, the earlier path); see ``models.sparse.conv``.
         batched_extraction: decode and score all grids of a batch at once (``models.tiling``) instead
-            of one by one.
+            of one by one (where the loss has a tiled form: ``TopoMeshLoss.supports_tiled``).
         compile: ``torch.compile`` the dense MLPs (``models.compile``; first steps are slow).
     Mixed precision comes from the trainer (``trainer.precision=bf16-mixed``): autocast then covers
     the network, while the decoder's mesh extraction and the losses run in float32.
@@ -79,11 +79,12 @@ class TopoVAE(L.LightningModule):
         if scheduler_interval not in ("step", "epoch"):
             raise ValueError(f"scheduler_interval must be 'step' or 'epoch', got {scheduler_interval!r}")
         self.net = MeshAutoencoder(encoder, latent, decoder)
+        self.loss = loss if loss is not None else TopoMeshLoss()
         set_sparse_conv_impl(self.net, sparse_conv_impl)
-        self.net.decoder.batched_extraction = bool(batched_extraction)
+        # a loss scored per shape (the render ablation) would only extract every batch twice
+        self.net.decoder.batched_extraction = bool(batched_extraction) and self.loss.supports_tiled
         if compile:
             compile_dense_parts(self.net)
-        self.loss = loss if loss is not None else TopoMeshLoss()
         self.optimizer_factory = optimizer
         self.scheduler_factory, self.scheduler_interval = scheduler, scheduler_interval
         self.teacher_forcing_ratio, self.gt_pruning, self.gt_band = float(teacher_forcing_ratio), gt_pruning, gt_band

@@ -69,8 +69,10 @@ class TopoMeshLoss(nn.Module):
                 "con": corner_consistency_per_item(tiled.grid, tiled.voxel_corner_values, vb, b),
                 "reg": flexicubes_dev_per_item(tiled.mesh, vb, b)}
 
-    def _has_tiled_terms(self) -> bool:
-        # a subclass that swaps the per-shape terms without giving their tiled form runs per shape
+    @property
+    def supports_tiled(self) -> bool:
+        """Whether the terms have a tiled form (a subclass that swaps ``shape_terms`` without giving
+        ``tiled_terms`` is scored per shape)."""
         cls = type(self)
         return cls.shape_terms is TopoMeshLoss.shape_terms or cls.tiled_terms is not TopoMeshLoss.tiled_terms
 
@@ -88,7 +90,7 @@ class TopoMeshLoss(nn.Module):
             raise ValueError(f"need one GT mesh per GT ({len(gts)}), got {len(gt_meshes)}")
         # the mesh terms are geometry: float32, whatever autocast the caller runs under
         with torch.autocast(decoded.voxels.device.type, enabled=False):
-            if decoded.tiled is not None and gt_meshes is None and self._has_tiled_terms():
+            if decoded.tiled is not None and gt_meshes is None and self.supports_tiled:
                 bad = sorted({g.res for g in gts if g.res != decoded.tiling.res})
                 if bad:
                     raise ValueError(f"GT res {bad[0]} differs from the decoded res {decoded.tiling.res}")
