@@ -275,7 +275,7 @@ def worker(a) -> dict:
     if a.preload:
         batches = [b.to(dev) for b in batches]
     elif dev.type == "cuda" and a.pin:
-        batches = [pin(b) for b in batches]
+        batches = [b.pin_memory() for b in batches]
 
     def step(i, counter=None):
         batch = batches[i % len(batches)].to(dev, non_blocking=True)
@@ -340,19 +340,6 @@ def worker(a) -> dict:
             "peak_mem_mb": peak / 2**20, "mean_gt_voxels": voxels,
             "params": sum(p.numel() for p in model.parameters()), "threads": a.threads,
             "final_loss": float(losses[-1]), "torch": torch.__version__}
-
-
-def pin(batch):
-    """The batch with its tensors in pinned memory (non-blocking host-to-device copies)."""
-    from dataclasses import replace
-
-    from topomesh.data.collate import MeshBatch
-
-    gts = [replace(g, coords=g.coords.pin_memory(), corner_occ=g.corner_occ.pin_memory(),
-                   verts=g.verts.pin_memory(), split_bits=g.split_bits.pin_memory()) for g in batch.gts]
-    return MeshBatch(batch.points.pin_memory(), batch.normals.pin_memory(), batch.batch.pin_memory(), gts,
-                     list(batch.ids), batch.res, [t.pin_memory() for t in batch.eval_points],
-                     [t.pin_memory() for t in batch.eval_normals], list(batch.padding))
 
 
 # --- driver -------------------------------------------------------------------------------------

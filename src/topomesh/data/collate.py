@@ -4,7 +4,7 @@ with a batch index, plus the list of GT records and evaluation samples."""
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import torch
 
@@ -87,14 +87,22 @@ class MeshBatch:
         return MeshBatch(self.points[mask], self.normals[mask], point_item[mask], pick(self.gts), pick(self.ids),
                          self.res, pick(self.eval_points), pick(self.eval_normals), [False] * len(keep))
 
-    def to(self, device, non_blocking: bool = False) -> MeshBatch:
-        """The batch on ``device`` (Lightning calls this to move batches)."""
-        def mv(t):
-            return t.to(device, non_blocking=non_blocking)
+    def _map(self, fn) -> MeshBatch:
+        """The batch with ``fn`` applied to every tensor (the GT records' included)."""
+        gts = [replace(g, coords=fn(g.coords), corner_occ=fn(g.corner_occ), verts=fn(g.verts),
+                       split_bits=fn(g.split_bits)) for g in self.gts]
+        return MeshBatch(fn(self.points), fn(self.normals), fn(self.batch), gts, list(self.ids), self.res,
+                         [fn(t) for t in self.eval_points], [fn(t) for t in self.eval_normals], list(self.padding))
 
-        return MeshBatch(mv(self.points), mv(self.normals), mv(self.batch), [g.to(device) for g in self.gts],
-                         list(self.ids), self.res, [mv(t) for t in self.eval_points],
-                         [mv(t) for t in self.eval_normals], list(self.padding))
+    def to(self, device, non_blocking: bool = False) -> MeshBatch:
+        """The batch on ``device`` (Lightning calls this to move batches; ``non_blocking`` copies from
+        pinned memory overlap the GPU's work)."""
+        return self._map(lambda t: t.to(device, non_blocking=non_blocking))
+
+    def pin_memory(self) -> MeshBatch:
+        """The batch in pinned host memory (a DataLoader with ``pin_memory=True`` calls this in its
+        pinning thread), so that ``to(cuda, non_blocking=True)`` does not wait."""
+        return self._map(lambda t: t.pin_memory())
 
 
 def collate_meshes(samples: Sequence[MeshSample]) -> MeshBatch:
