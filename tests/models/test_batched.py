@@ -144,3 +144,20 @@ def test_pruning_targets_built_for_gt_pruning_are_reused_by_the_loss(gts):
     torch.testing.assert_close(prune_bce(*args, keys), prune_bce(*args), rtol=0, atol=0)
     banded = model(*batch_of(gts), gts=gts, gt_pruning=True, gt_band=1).decoded
     assert banded.gt_voxel_keys is None  # widened sets are not the loss's targets
+
+
+def test_mesh_batch_moves_and_pins_every_tensor(gts, device):
+    from tests.models.synthetic import encoder_points
+    from topomesh.data.collate import MeshSample, collate_meshes
+
+    samples = [MeshSample(str(i), 16, *encoder_points(g), g, *encoder_points(g)) for i, g in enumerate(gts)]
+    batch = collate_meshes(samples)
+    tensors = lambda b: [b.points, b.normals, b.batch, *b.eval_points, *b.eval_normals,  # noqa: E731
+                         *(t for g in b.gts for t in (g.coords, g.corner_occ, g.verts, g.split_bits))]
+    moved = batch.to(device, non_blocking=True)
+    assert all(t.device.type == device.type for t in tensors(moved))
+    assert all(torch.equal(a.cpu(), b) for a, b in zip(tensors(moved), tensors(batch), strict=True))
+    assert [g.res for g in moved.gts] == [16] * 3 and moved.ids == batch.ids
+    if device.type == "cuda":  # pinning needs an accelerator
+        pinned = batch.pin_memory()
+        assert all(t.is_pinned() for t in tensors(pinned))
