@@ -8,6 +8,7 @@ cache_dir: ${paths.cache_dir}
 batch_size: 2
 eval_batch_size: 1
 num_workers: 0
+pin_memory: false   # true on a GPU: batches in page-locked memory, copied asynchronously
 points: samples    # encoder input: dense surface samples + normals (several per voxel, so the per-voxel
                    # attention trains), or "vertices": the remeshed mesh vertices (the paper; ~1 per voxel here)
 num_points: null   # subsample the encoder points to at most this many

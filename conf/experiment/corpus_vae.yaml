@@ -17,6 +17,8 @@ data:
   samples: 8192       # surface samples per item (encoder input; evaluation draws eval_points of them)
   eval_points: 4096
   prepare_workers: 8
+  num_workers: 6       # loader processes decode items beside the training step
+  pin_memory: true
 
 model:
   optimizer:

@@ -122,6 +122,8 @@ class MeshDataModule(L.LightningDataModule):
             the default Remesher.
         cache_dir: where sources put generated meshes and prepared folders.
         batch_size, num_workers: of the loaders (val / test use ``eval_batch_size``).
+        pin_memory: the loaders hand out batches in page-locked memory (``MeshBatch.pin_memory``), so
+            the copies to a GPU run asynchronously; workers stay alive between epochs when there are any.
         points, num_points: encoder input, see ``datasets.MeshDataset``.
         samples: dense surface samples stored per prepared item.  eval_points: of them, per item in batches.
         num_val, num_test, holdout: the splits (module docstring).  repeat: training items per epoch
@@ -131,6 +133,7 @@ class MeshDataModule(L.LightningDataModule):
 
     def __init__(self, source: DataSource, res: int = 64, limit: int | None = None, remesher=None,
                  cache_dir: str = "cache", batch_size: int = 2, eval_batch_size: int = 1, num_workers: int = 0,
+                 pin_memory: bool = False,
                  points: str = "vertices", num_points: int | None = None, samples: int = 16384,
                  eval_points: int = 4096, num_val: int = 2, num_test: int = 2, holdout: bool = True, repeat: int = 1,
                  seed: int = 0, prepare_workers: int = 0, progress: bool = True):
@@ -149,6 +152,7 @@ class MeshDataModule(L.LightningDataModule):
         self.source, self.res, self.limit, self.remesher = source, check_res(res), limit, remesher
         self.cache_dir = Path(cache_dir)
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
+        self.pin_memory = bool(pin_memory)
         self.points, self.num_points, self.samples, self.eval_points = points, num_points, samples, eval_points
         self.num_val, self.num_test, self.holdout, self.repeat = num_val, num_test, holdout, repeat
         self.seed, self.prepare_workers, self.progress = seed, prepare_workers, progress
@@ -257,7 +261,7 @@ class MeshDataModule(L.LightningDataModule):
         """An evaluation loader: DDP padding repeats are marked, so the metrics count every item once."""
         return DataLoader(ds, batch_size=batch_size, sampler=self._sampler(ds, shuffle, mark_padding=True),
                           num_workers=self.num_workers, collate_fn=collate_meshes,
-                          persistent_workers=False)
+                          pin_memory=self.pin_memory, persistent_workers=False)
 
     def _batches_done(self) -> int:
         """Training batches processed so far in the current epoch (0 outside a fit)."""
@@ -269,7 +273,8 @@ class MeshDataModule(L.LightningDataModule):
     def train_dataloader(self) -> DataLoader:
         ds = self._split("train")
         return ResumableLoader(ds, batch_size=self.batch_size, sampler=self._sampler(ds, True),
-                               num_workers=self.num_workers, collate_fn=collate_meshes, progress=self._batches_done)
+                               num_workers=self.num_workers, collate_fn=collate_meshes, progress=self._batches_done,
+                               pin_memory=self.pin_memory, persistent_workers=self.num_workers > 0)
 
     def val_dataloader(self) -> DataLoader:
         return self._loader(self._split("val"), self.eval_batch_size, False)
