@@ -53,14 +53,14 @@ def main(argv=None) -> int:
             rows.append({"source": name, "res": res, "device": a.device, "workers": a.workers, "items": n,
                          "failed": failed, "seconds": sec, "meshes_per_s": n / sec if sec else float("nan")})
             print(json.dumps(rows[-1]), flush=True)
+            if a.out:  # after every row: a job stopped at its time limit keeps what it measured
+                a.out.parent.mkdir(parents=True, exist_ok=True)
+                a.out.write_text(json.dumps(rows, indent=2))
         t0 = time.perf_counter()
         root = dm.prepared_root(res)
         parts = dm.split_records(mf.read_manifest(root))
         print(f"res {res}: corpus {root} ({time.perf_counter() - t0:.1f} s to join); "
               + ", ".join(f"{k} {len(v)}" for k, v in parts.items()), flush=True)
-    if a.out:
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps(rows, indent=2))
     return 0
 
 
