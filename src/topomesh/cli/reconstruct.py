@@ -61,6 +61,7 @@ def main(argv=None) -> int:
         write_mesh,
     )
     from topomesh.pretrained.weights import WeightsError
+    from topomesh.utils.resolution import is_power_of_two
     from topomesh.remesh.errors import MeshInputError
     from topomesh.remesh.io import MESH_SUFFIXES
 
@@ -74,7 +75,7 @@ def main(argv=None) -> int:
     if src.suffix.lower() not in MESH_SUFFIXES:
         return _fail(f"bad input: {src}: unsupported mesh format {src.suffix or '(none)'!r}; use one of "
                      f"{list(MESH_SUFFIXES)}")
-    if args.res is not None and (args.res < 1 or args.res & (args.res - 1)):
+    if args.res is not None and not is_power_of_two(args.res):
         return _fail(f"--res must be a power of two, got {args.res}")
     try:
         dev = torch.device(args.device)

@@ -28,6 +28,7 @@ from collections.abc import Mapping
 from torch import nn
 
 from topomesh.models.autoencoder import MeshAutoencoder
+from topomesh.utils.resolution import is_power_of_two
 
 PARTS = ("encoder", "latent", "decoder")
 TARGET_PREFIX = "topomesh."
@@ -37,10 +38,6 @@ REMESHER_KEYS = ("distance", "eps")  # and any other Remesher setting but res an
 
 class SpecError(ValueError):
     """A network spec or weights config that cannot be used; the message names the key."""
-
-
-def is_pow2(x) -> bool:
-    return isinstance(x, int) and not isinstance(x, bool) and x > 0 and not x & (x - 1)
 
 
 def check_plain(value, where: str = "config") -> None:
@@ -128,10 +125,10 @@ def check_config(config) -> dict:
     if not isinstance(config["metrics"], Mapping):
         raise SpecError("config.metrics must be a dict")
     ress = config["resolutions"]
-    if not isinstance(ress, (list, tuple)) or not ress or not all(is_pow2(r) and r >= 8 for r in ress):
+    if not isinstance(ress, (list, tuple)) or not ress or not all(is_power_of_two(r) and r >= 8 for r in ress):
         raise SpecError(f"config.resolutions must be a non-empty list of powers of two >= 8, got {ress!r}")
     if config["default_res"] not in ress:
         raise SpecError(f"config.default_res {config['default_res']!r} is not one of config.resolutions {list(ress)}")
-    if not is_pow2(config["data"]["res"]):
+    if not is_power_of_two(config["data"]["res"]):
         raise SpecError(f"config.data.res must be a power of two, got {config['data']['res']!r}")
     return dict(config)

@@ -28,8 +28,9 @@ from pathlib import Path
 import torch
 
 from topomesh.models.autoencoder import MeshAutoencoder
-from topomesh.pretrained.spec import SpecError, build_autoencoder, check_config, check_plain, is_pow2
+from topomesh.pretrained.spec import SpecError, build_autoencoder, check_config, check_plain
 from topomesh.utils.files import atomic_write
+from topomesh.utils.resolution import is_power_of_two
 
 FORMAT = "topomesh.pretrained.weights"
 FORMAT_VERSION = 1
@@ -82,7 +83,7 @@ class WeightsInfo:
         """``res`` (default: ``default_res``) if the weights are offered at it, else ValueError."""
         if res is None:
             return self.default_res
-        if not is_pow2(res):
+        if not is_power_of_two(res):
             raise ValueError(f"res must be a power of two, got {res!r}")
         if res not in self.resolutions:
             raise ValueError(f"res {res} is not supported by {self.path.name} (supported: {self.resolutions})")
