@@ -61,9 +61,9 @@ def main(argv=None) -> int:
         write_mesh,
     )
     from topomesh.pretrained.weights import WeightsError
-    from topomesh.utils.resolution import is_power_of_two
     from topomesh.remesh.errors import MeshInputError
     from topomesh.remesh.io import MESH_SUFFIXES
+    from topomesh.utils.resolution import is_power_of_two
 
     try:
         check_output_suffix(args.output)
