@@ -160,6 +160,15 @@ def test_eval_cli_reads_the_run_config_and_applies_overrides(smoke_run, tmp_path
     assert r.returncode == 2 and "topomesh-evaluate: error: ckpt_path: checkpoint not found" in r.stderr
 
 
+def test_train_script_prepares_with_worker_processes(tmp_path):
+    """Preparation workers are spawned: they import train.py again, which must not start a second run."""
+    run = tmp_path / "r"
+    r = _cli(["experiment=smoke", "data.prepare_workers=1", "trainer.max_steps=2", "test=false",
+              f"hydra.run.dir={run}", "trainer.enable_progress_bar=false"], tmp_path, tmp_path / "fresh-cache")
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert (run / "checkpoints" / "last.ckpt").is_file() and "bootstrapping phase" not in r.stderr
+
+
 def test_cli_rejects_bad_config_with_a_clear_message(tmp_path, cache_dir):
     r = _cli(["data.res=48", f"hydra.run.dir={tmp_path / 'r'}"], tmp_path, cache_dir)
     assert r.returncode == 2, r.stderr[-2000:]
