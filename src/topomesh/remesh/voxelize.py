@@ -126,10 +126,17 @@ def column_voxelize_kernel(pts: wp.array(dtype=wp.vec3), tris: wp.array(dtype=wp
             z = (d - n[u] * pu - n[v] * pv) / n[ax]
             zmin = wp.min(zmin, z)
             zmax = wp.max(zmax, z)
-    zmin = wp.max(zmin, wp.min(wp.min(v0[ax], v1[ax]), v2[ax]))
-    zmax = wp.min(zmax, wp.max(wp.max(v0[ax], v1[ax]), v2[ax]))
-    k0 = wp.clamp(int(wp.floor(zmin)), 0, res - 1)
-    k1 = wp.clamp(int(wp.floor(zmax)), 0, res - 1)
+    lo_t = wp.min(wp.min(v0[ax], v1[ax]), v2[ax])
+    hi_t = wp.max(wp.max(v0[ax], v1[ax]), v2[ax])
+    zmin = wp.max(zmin, lo_t)
+    zmax = wp.min(zmax, hi_t)
+    # a triangle in a plane normal to ax has lo_t = hi_t, and round-off in the plane's z can put
+    # zmin above zmax by an ulp, which would test no voxel at all: keep the range ordered (either
+    # voxel then holds the plane within the SAT test's margin)
+    zlo = wp.min(zmin, zmax)
+    zhi = wp.max(zmin, zmax)
+    k0 = wp.clamp(int(wp.floor(zlo)), 0, res - 1)
+    k1 = wp.clamp(int(wp.floor(zhi)), 0, res - 1)
     h = float(0.5 + 1.0e-4)  # slightly conservative against round-off
     for k in range(k0, k1 + 1):
         cell = wp.vec3i(0)
