@@ -100,6 +100,58 @@ def test_voxelisation_is_exact_enough():
     assert marked.sum() < 8 * len(np.unique(vox, axis=0))
 
 
+def test_triangles_in_lattice_planes_are_voxelised():
+    """Long thin triangles lying in a lattice plane normal to their dominant axis: round-off in the
+    plane's height over a column once put its range upside down and marked no voxel at all."""
+    res = 64
+    rng = np.random.default_rng(3)
+    layout = bitgrid.Layout(res)
+    for axis in range(3):
+        uv = rng.uniform(4, res - 4, size=(40, 3, 2))
+        verts = np.zeros((40, 3, 3))
+        others = [a for a in range(3) if a != axis]
+        verts[:, :, others[0]], verts[:, :, others[1]] = uv[..., 0], uv[..., 1]
+        verts[:, :, axis] = rng.integers(5, res - 5, size=(40, 1)) - 2e-15  # a hair below a lattice plane
+        verts = verts.reshape(-1, 3)
+        faces = np.arange(120).reshape(40, 3)
+        marked = _dense(layout, voxelize_surface(torch.as_tensor(verts), torch.as_tensor(faces), res)[0])
+        samples, _ = trimesh.sample.sample_surface(trimesh.Trimesh(verts, faces, process=False), 20000, seed=1)
+        c = np.round(samples).astype(int)  # the plane's own lattice corner next to each sample
+        assert marked[c[:, 0], c[:, 1], c[:, 2]].all()
+
+
+@pytest.mark.parametrize("res", [20, 37, 64])
+def test_paired_keeps_corners_two_thick_along_every_axis(res):
+    layout = bitgrid.Layout(res)
+    rng = np.random.default_rng(res)
+    dense = ndimage.binary_dilation(rng.random((res + 1,) * 3) < 0.02)
+    got = _dense(layout, bitgrid.paired(layout, _words_from_dense(layout, dense, "cpu")))
+    padded = np.pad(dense, 1)
+    ref = dense.copy()
+    for ax in range(3):
+        inner = [slice(1, -1)] * 3
+        lo, hi = list(inner), list(inner)
+        lo[ax], hi[ax] = slice(0, -2), slice(2, None)
+        ref &= padded[tuple(lo)] | padded[tuple(hi)]
+    np.testing.assert_array_equal(got, ref)
+    assert 0 < ref.sum() < dense.sum()
+
+
+def test_grow_spreads_only_through_free_corners():
+    res = 30
+    layout = bitgrid.Layout(res)
+    free = np.zeros((res + 1,) * 3, dtype=bool)
+    free[2:10, 5, 5] = True  # a line, and a separate island
+    free[20:25, 20, 20] = True
+    seed = np.zeros_like(free)
+    seed[2, 5, 5] = True
+    got, _ = bitgrid.grow(layout, _words_from_dense(layout, seed, "cpu"), _words_from_dense(layout, free, "cpu"))
+    ref = np.zeros_like(free)
+    ref[2:10, 5, 5] = True
+    np.testing.assert_array_equal(_dense(layout, got), ref)
+    assert bitgrid.count(layout, got) == 8
+
+
 def test_linf_and_l2_distances_near_a_cube_corner(device):
     m = trimesh.creation.box(extents=(10.0, 10.0, 10.0))
     v = torch.as_tensor(m.vertices + 20.0, device=device)

@@ -72,6 +72,13 @@ def set_points_where_kernel(pts: wp.array(dtype=wp.vec3i), flag: wp.array(dtype=
 
 
 @wp.kernel
+def clear_points_kernel(pts: wp.array(dtype=wp.vec3i), r: int, w: int, words: wp.array(dtype=wp.uint32)):
+    i = wp.tid()
+    p = pts[i]
+    wp.atomic_and(words, _word(p[0], p[1], p[2], r, w), ~_bit(p[2]))
+
+
+@wp.kernel
 def dilate_xy_kernel(src: wp.array(dtype=wp.uint32), dst: wp.array(dtype=wp.uint32), r: int, w: int,
                      axis: int, rad: int):
     """Dilate along x (axis 0) or y (axis 1) by ``rad`` lattice steps; one thread per word."""
@@ -109,6 +116,39 @@ def dilate_z_kernel(src: wp.array(dtype=wp.uint32), dst: wp.array(dtype=wp.uint3
     for k in range(1, rad + 1):
         uk = wp.uint32(k)
         acc = acc | (s << uk) | (s >> uk) | (prev >> (wp.uint32(32) - uk)) | (nxt << (wp.uint32(32) - uk))
+    if wi == w - 1:
+        acc = acc & last_mask
+    dst[i] = acc
+
+
+@wp.kernel
+def paired_kernel(src: wp.array(dtype=wp.uint32), dst: wp.array(dtype=wp.uint32), r: int, w: int,
+                  last_mask: wp.uint32):
+    """Keep the corners of the set that have, along each of x, y and z, at least one of their two
+    neighbours in the set too (corners beyond the lattice count as out)."""
+    i = wp.tid()
+    wi = i % w
+    y = (i // w) % r
+    x = i // (w * r)
+    s = src[i]
+    ax = wp.uint32(0)
+    if x > 0:
+        ax = ax | src[i - r * w]
+    if x < r - 1:
+        ax = ax | src[i + r * w]
+    ay = wp.uint32(0)
+    if y > 0:
+        ay = ay | src[i - w]
+    if y < r - 1:
+        ay = ay | src[i + w]
+    lo_in = wp.uint32(0)  # bit 31 of the previous word: the z - 1 neighbour of bit 0
+    hi_in = wp.uint32(0)  # bit 0 of the next word: the z + 1 neighbour of bit 31
+    if wi > 0:
+        lo_in = src[i - 1] >> wp.uint32(31)
+    if wi < w - 1:
+        hi_in = (src[i + 1] & wp.uint32(1)) << wp.uint32(31)
+    az = (s << wp.uint32(1)) | lo_in | (s >> wp.uint32(1)) | hi_in
+    acc = s & ax & ay & az
     if wi == w - 1:
         acc = acc & last_mask
     dst[i] = acc
@@ -235,6 +275,30 @@ def set_points(layout: Layout, words: wp.array, pts: torch.Tensor, flag: torch.T
                   device=words.device)
 
 
+def clear_points(layout: Layout, words: wp.array, pts: torch.Tensor) -> None:
+    """Clear the bits of lattice points pts (M, 3) int in [0, res]."""
+    if pts.shape[0]:
+        wp.launch(clear_points_kernel, dim=pts.shape[0], device=words.device,
+                  inputs=[wp.from_torch(pts.to(torch.int32).contiguous(), dtype=wp.vec3i), layout.r, layout.w, words])
+
+
+def paired(layout: Layout, words: wp.array) -> wp.array:
+    """The corners of the set with a lattice neighbour in the set along each axis (a new array): where
+    the set is at least 2 corners thick in every direction."""
+    out = layout.zeros(words.device)
+    wp.launch(paired_kernel, dim=layout.num_words,
+              inputs=[words, out, layout.r, layout.w, wp.uint32(layout.last_word_mask)], device=words.device)
+    return out
+
+
+def complement(layout: Layout, words: wp.array) -> wp.array:
+    """The lattice corners not in the set (a new array)."""
+    out = layout.zeros(words.device)
+    wp.launch(complement_kernel, dim=layout.num_words, inputs=[words, out, layout.w, wp.uint32(layout.last_word_mask)],
+              device=words.device)
+    return out
+
+
 def dilate(layout: Layout, words: wp.array, rad: int) -> wp.array:
     """Chebyshev dilation of a corner set by ``rad`` lattice steps (a new array)."""
     if rad <= 0:
@@ -257,11 +321,23 @@ def flood_fill(layout: Layout, blocked: wp.array, max_rounds: int = 100000) -> t
     Returns (reach words, number of sweep rounds). Each round sweeps x, y and z both ways, so a
     path needs about one round per change of direction."""
     dev = blocked.device
-    n, r, w = layout.num_words, layout.r, layout.w
-    free = layout.zeros(dev)
-    wp.launch(complement_kernel, dim=n, inputs=[blocked, free, w, wp.uint32(layout.last_word_mask)], device=dev)
+    free = complement(layout, blocked)
     reach = layout.zeros(dev)
-    wp.launch(seed_boundary_kernel, dim=n, inputs=[free, reach, r, w], device=dev)
+    wp.launch(seed_boundary_kernel, dim=layout.num_words, inputs=[free, reach, layout.r, layout.w], device=dev)
+    return reach, _propagate(layout, free, reach, max_rounds)
+
+
+def grow(layout: Layout, seed: wp.array, free: wp.array, max_rounds: int = 100000) -> tuple[wp.array, int]:
+    """Corners of ``free`` reachable from ``seed`` (a subset of ``free``) through 6-connected corners of
+    ``free``: (a new words array, number of sweep rounds)."""
+    reach = wp.clone(seed)
+    return reach, _propagate(layout, free, reach, max_rounds)
+
+
+def _propagate(layout: Layout, free: wp.array, reach: wp.array, max_rounds: int) -> int:
+    """Grow ``reach`` in place through ``free`` until nothing changes; returns the rounds taken."""
+    dev = free.device
+    r, w = layout.r, layout.w
     changed = wp.zeros(1, dtype=wp.int32, device=dev)
     for rounds in range(1, max_rounds + 1):
         changed.zero_()
@@ -269,7 +345,7 @@ def flood_fill(layout: Layout, blocked: wp.array, max_rounds: int = 100000) -> t
         wp.launch(sweep_xy_kernel, dim=r * w, inputs=[free, reach, r, w, 1, changed], device=dev)
         wp.launch(sweep_z_kernel, dim=r * r, inputs=[free, reach, w, changed], device=dev)
         if int(changed.numpy()[0]) == 0:
-            return reach, rounds
+            return rounds
     raise RuntimeError(f"flood fill did not converge in {max_rounds} rounds; this is a bug, please report it")
 
 
@@ -324,6 +400,13 @@ def cells_around(layout: Layout, pts: torch.Tensor) -> torch.Tensor:
                   inputs=[wp.from_torch(pts.to(torch.int32).contiguous(), dtype=wp.vec3i), layout.res, layout.r,
                           layout.w, words])
     return points_of(layout, words)
+
+
+def count(layout: Layout, words: wp.array) -> int:
+    """Number of corners in the set."""
+    counts = wp.empty(layout.num_words, dtype=wp.int64, device=words.device)
+    wp.launch(popcount_kernel, dim=layout.num_words, inputs=[words, counts], device=words.device)
+    return int(wp.to_torch(counts).sum())
 
 
 def points_of(layout: Layout, words: wp.array) -> torch.Tensor:

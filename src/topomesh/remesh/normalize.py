@@ -36,9 +36,17 @@ def padding_voxels(bound: float) -> int:
     return int(math.ceil(bound)) + 2
 
 
-def fit_frame(verts: torch.Tensor, res: int, pad: int) -> GridFrame:
+# voxels: how far ``fit_frame(..., offset=True)`` moves the input off the lattice per axis (no simple
+# fraction, so that faces at round distances from the bounding box do not land on lattice planes)
+LATTICE_OFFSET = (0.2371, 0.3119, 0.4127)
+
+
+def fit_frame(verts: torch.Tensor, res: int, pad: int, offset: bool = False) -> GridFrame:
     """Centre the bounding box of verts (V, 3) in the grid and scale its longest side to
-    ``res - 2 pad`` voxels. A flat or point-like input gets a unit extent."""
+    ``res - 2 pad`` voxels. A flat or point-like input gets a unit extent. ``offset`` moves the
+    input by ``LATTICE_OFFSET`` voxels (less than half a voxel, within the padding's spare 2 voxels),
+    so that its bounding box's faces (and the CAD faces at round distances from them) do not lie on
+    lattice planes, where corners sit exactly on the surface."""
     if res - 2 * pad < 2:
         raise ValueError(f"res={res} is too small for a padding of {pad} voxels per side (need res >= {2 * pad + 2})")
     lo = verts.min(dim=0).values.double()
@@ -49,4 +57,6 @@ def fit_frame(verts: torch.Tensor, res: int, pad: int) -> GridFrame:
     voxel = extent / (res - 2 * pad)
     center = (lo + hi) / 2
     origin = center - voxel * res / 2
+    if offset:
+        origin = origin - voxel * torch.tensor(LATTICE_OFFSET, dtype=origin.dtype, device=origin.device)
     return GridFrame(res=res, origin=tuple(float(x) for x in origin.cpu()), voxel_size=voxel)

@@ -41,10 +41,13 @@ from topomesh.geometry.dmc import dmc_topology, split_bits_from_quads
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.geometry.grid import SparseGrid, point_keys
 from topomesh.remesh import bitgrid, dual, normalize, voxelize
-from topomesh.remesh.clean import clean_mesh
+from topomesh.remesh.clean import clean_mesh, submesh
 from topomesh.remesh.distance import DISTANCES, KAPPA, build_field
+from topomesh.remesh.solid import build_solid
+from topomesh.remesh.true_surface import true_occupancy
 from topomesh.utils.warp_setup import init_warp
 
+DEFAULT_SURFACE = "envelope"
 DEFAULT_EPS = 0.75  # voxels: > 0.5 so that no sheet slips between lattice corners; small for fidelity
 MIN_RES, MAX_RES = 8, 2048
 _CORNER_OFFSETS = ((0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 1), (1, 0, 1), (0, 1, 1), (1, 1, 1))
@@ -65,7 +68,12 @@ class RemeshResult:
     stats: dict[str, int] = field(default_factory=dict)
 
 
-def check_params(res, distance: str, eps: float, crossing_iters: int = 4) -> None:
+SURFACES = ("true", "envelope")
+
+
+def check_params(res, distance: str, eps: float, crossing_iters: int = 4, surface: str = "envelope") -> None:
+    if surface not in SURFACES:
+        raise ValueError(f"surface must be one of {list(SURFACES)}, got {surface!r}")
     if not isinstance(crossing_iters, int) or crossing_iters < 1:
         raise ValueError(f"crossing_iters must be an integer >= 1, got {crossing_iters!r}")
     if not isinstance(res, int) or isinstance(res, bool) or not MIN_RES <= res <= MAX_RES:
@@ -104,7 +112,8 @@ def _surface_voxels(blocked_pts: torch.Tensor, reach, layout: bitgrid.Layout, re
 
 
 def remesh(verts, faces, res: int = 256, distance: str = "linf", eps: float = DEFAULT_EPS,
-           device: str | torch.device = "cpu", verbose: bool = False, crossing_iters: int = 4) -> RemeshResult:
+           device: str | torch.device = "cpu", verbose: bool = False, crossing_iters: int = 4,
+           surface: str = DEFAULT_SURFACE) -> RemeshResult:
     """Remesh an arbitrary triangle mesh into a watertight DMC mesh (see the module docstring).
 
     Args:
@@ -115,10 +124,13 @@ def remesh(verts, faces, res: int = 256, distance: str = "linf", eps: float = DE
         device: where everything runs ("cpu", "cuda", "cuda:1", ...).
         verbose: print each stage's time.
         crossing_iters: regula falsi steps per crossing edge.
+        surface: ``"true"``: where the input is closed (``remesh.solid``), the output lies on the
+            input's surface (``remesh.true_surface``); open parts and parts thinner than about a voxel
+            keep the envelope. ``"envelope"``: the whole output is the boundary of the eps-envelope.
     Raises:
         MeshInputError (a ValueError) for unusable input; ValueError for bad parameters.
     """
-    check_params(res, distance, eps, crossing_iters)
+    check_params(res, distance, eps, crossing_iters, surface)
     tdev = torch.device(device)
     if tdev.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"device {device!r} requested but CUDA is not available")
@@ -128,18 +140,21 @@ def remesh(verts, faces, res: int = 256, distance: str = "linf", eps: float = DE
     if tdev.type == "cuda":
         # warp launches on torch's current stream, so torch and warp stages stay ordered
         with wp.ScopedStream(wp.stream_from_torch(tdev)):
-            return _remesh(verts, faces, res, distance, float(eps), str(tdev), verbose, crossing_iters)
-    return _remesh(verts, faces, res, distance, float(eps), str(tdev), verbose, crossing_iters)
+            return _remesh(verts, faces, res, distance, float(eps), str(tdev), verbose, crossing_iters, surface)
+    return _remesh(verts, faces, res, distance, float(eps), str(tdev), verbose, crossing_iters, surface)
 
 
 def _remesh(verts, faces, res: int, distance: str, eps: float, dev: str, verbose: bool,
-            crossing_iters: int) -> RemeshResult:
+            crossing_iters: int, surface: str) -> RemeshResult:
     clock = _Clock(dev, verbose)
     mesh = clean_mesh(verts, faces, dev)
     clock.lap("prepare")
 
     reach = KAPPA * eps if distance == "linf" else eps
-    frame = normalize.fit_frame(mesh.verts, res, normalize.padding_voxels(reach))
+    # the true surface is placed off the lattice (faces on lattice planes put corners on the surface);
+    # inputs with nothing closed get the envelope, in the envelope's frame
+    true_surface = surface == "true" and bool(mesh.closed.any())
+    frame = normalize.fit_frame(mesh.verts, res, normalize.padding_voxels(reach), offset=true_surface)
     gverts = frame.to_grid(mesh.verts)
     clock.lap("normalise")
     dfield = build_field(mesh, gverts, distance, eps)
@@ -164,6 +179,18 @@ def _remesh(verts, faces, res: int, distance: str, eps: float, dev: str, verbose
     del blocked
     clock.lap("flood_fill")
 
+    solid = build_solid(mesh, gverts) if true_surface else None
+    true_stats: dict[str, int] = {}
+    inside_words = None
+    if solid is not None:
+        open_field = None
+        if not bool(mesh.closed.all()):
+            open_mesh = submesh(mesh, ~mesh.closed)
+            open_field = build_field(open_mesh, frame.to_grid(open_mesh.verts), distance, eps)
+        occ_true = true_occupancy(layout, band[is_blocked], reach_words, solid, open_field, eps)
+        reach_words, inside_words, true_stats = occ_true.reach, occ_true.inside, occ_true.stats
+    clock.lap("true_surface")
+
     coords, corner_occ = _surface_voxels(band[is_blocked], reach_words, layout, res)
     del reach_words
     grid = SparseGrid.from_coords(coords, res, validate=False)
@@ -182,11 +209,14 @@ def _remesh(verts, faces, res: int, distance: str, eps: float, dev: str, verbose
         pos = torch.searchsorted(band_keys, k).clamp(max=band_keys.numel() - 1)
         return torch.where(band_keys[pos] == k, band_d[pos], torch.full_like(band_d[pos], far))
 
-    edge_idx, pts, nrm = dual.edge_crossings(topo, dfield, corner_dist, crossing_iters)
+    input_inside = None if inside_words is None else (lambda c: bitgrid.get_points(layout, inside_words, c))
+    edge_idx, pts, nrm, level = dual.edge_crossings(topo, dfield, corner_dist, crossing_iters, solid, input_inside)
     clock.lap("crossings")
-    vverts = dual.qef_vertices(topo, edge_idx, pts, nrm)
+    weight = None if solid is None else dual.crossing_weights(level, eps)
+    vverts = dual.qef_vertices(topo, edge_idx, pts, nrm, slide=solid is not None, weight=weight)
     clock.lap("qef")
-    split = dual.choose_splits(topo, vverts, dfield)
+    vert_level = None if solid is None else dual.vertex_levels(topo, edge_idx, level)
+    split = dual.choose_splits(topo, vverts, dfield, vert_level)
     clock.lap("split")
 
     dmc = DMCGrid(res=res, coords=coords, corner_occ=corner_occ, verts=dual.vertex_table(topo, vverts),
@@ -196,7 +226,10 @@ def _remesh(verts, faces, res: int, distance: str, eps: float, dev: str, verbose
     stats = {"faces_in": int(mesh.faces.shape[0]), "faces_dropped": mesh.num_dropped, "sat_items": items,
              "band_corners": int(band.shape[0]), "blocked_corners": int(is_blocked.sum()),
              "flood_rounds": rounds, "surface_voxels": int(coords.shape[0]), "dual_verts": topo.num_verts,
-             "quads": int(topo.quads.shape[0])}
+             "quads": int(topo.quads.shape[0]), **true_stats}
+    if solid is not None:
+        stats.update(crossings_on_input=int((level == 0).sum()), crossings_envelope=int((level == eps).sum()),
+                     crossings_midpoint=int(((level > 0) & (level < eps)).sum()))
     return RemeshResult(dmc=dmc, timings=times, stats=stats)
 
 
@@ -209,10 +242,11 @@ class Remesher:
     eps: float = DEFAULT_EPS
     device: str = "cpu"
     crossing_iters: int = 4
+    surface: str = DEFAULT_SURFACE
 
     def __post_init__(self):
-        check_params(self.res, self.distance, self.eps, self.crossing_iters)
+        check_params(self.res, self.distance, self.eps, self.crossing_iters, self.surface)
 
     def __call__(self, verts, faces, verbose: bool = False) -> RemeshResult:
         return remesh(verts, faces, res=self.res, distance=self.distance, eps=self.eps, device=self.device,
-                      verbose=verbose, crossing_iters=self.crossing_iters)
+                      verbose=verbose, crossing_iters=self.crossing_iters, surface=self.surface)
