@@ -32,6 +32,12 @@ def options(group: str) -> list[str]:
     return sorted(p.stem for p in (CONF / group).glob("*.yaml") if not p.stem.startswith("_"))
 
 
+# the latent generator's experiments and data option (model=latent_flow, data=latents) are tested in
+# tests/generation; the loops here build a Topo-VAE
+VAE_EXPERIMENTS = [e for e in options("experiment") if not e.startswith("generator_")]
+MESH_DATA = [d for d in options("data") if d != "latents"]
+
+
 @pytest.fixture(scope="module")
 def mesh_dir(tmp_path_factory) -> Path:
     from topomesh.data.procedural import write_cad_shapes
@@ -90,7 +96,7 @@ def test_remesher_options_instantiate(tmp_path, remesher):
     assert t.identity()["remesh"]["crossing_iters"] == 2 and t.identity() != s.identity()
 
 
-@pytest.mark.parametrize("data", options("data"))
+@pytest.mark.parametrize("data", MESH_DATA)
 def test_data_options_instantiate(tmp_path, data, mesh_dir, prepared_dir):
     root = {"mesh_folder": [f"data.source.root={mesh_dir}"], "prepared": [f"data.source.root={prepared_dir}"],
             "corpus": [f"paths.meshes_dir={mesh_dir}"]}
@@ -152,7 +158,7 @@ def meshes_override(tmp_path: Path, request, experiment: str) -> list[str]:
     return [f"paths.meshes_dir={request.getfixturevalue('shared_meshes')}"]
 
 
-@pytest.mark.parametrize("experiment", options("experiment"))
+@pytest.mark.parametrize("experiment", VAE_EXPERIMENTS)
 def test_experiments_compose_and_instantiate(tmp_path, request, experiment):
     extra = meshes_override(tmp_path, request, experiment)
     cfg = compose_cfg("train", tmp_path, [f"experiment={experiment}", *extra])
@@ -168,7 +174,7 @@ def test_experiments_compose_and_instantiate(tmp_path, request, experiment):
         assert cfg.data.res == 16 and sum(p.numel() for p in model.parameters()) < 100_000
 
 
-@pytest.mark.parametrize("experiment", options("experiment"))
+@pytest.mark.parametrize("experiment", VAE_EXPERIMENTS)
 def test_every_experiment_evaluates_with_its_training_overrides(tmp_path, request, experiment):
     """python eval.py experiment=<e> ckpt_path=...: eval.yaml composes with every training experiment and
     eval builds what it composes, with the experiment's data and model settings (no run config here)."""

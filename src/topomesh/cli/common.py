@@ -53,6 +53,9 @@ def check_eval_resolutions(want) -> None:
 def check_config(cfg: DictConfig) -> None:
     """Fail fast, before anything heavy is built, on the mistakes that would fail late."""
     try:
+        if is_generator(cfg):
+            check_generator_config(cfg)
+            return
         res = cfg.data.res
         check_resolution(res, "data.res", error=ConfigError)
         model = cfg.model
@@ -96,6 +99,53 @@ def check_config(cfg: DictConfig) -> None:
                           f"({exc.full_key}=...)") from exc
 
 
+# -- the latent generator's configs (model=latent_flow, data=latents) --------------------------------
+
+GENERATOR_PACKAGE = "topomesh.generation."
+LATENT_DATA = "topomesh.generation.datamodule.LatentDataModule"
+VAE_ONLY_CALLBACKS = ("teacher_forcing", "gt_guided_pruning")  # they switch TopoVAE's training attributes
+
+
+def is_generator(cfg: DictConfig) -> bool:
+    """Whether the config trains a latent generator (its model is under ``topomesh.generation``)."""
+    return str(OmegaConf.select(cfg, "model._target_", default="") or "").startswith(GENERATOR_PACKAGE)
+
+
+def check_generator_config(cfg: DictConfig) -> None:
+    """Fail fast on a generator config that would fail late; ConfigError names the key and the fix."""
+    if str(cfg.data.get("_target_", "")) != LATENT_DATA:
+        raise ConfigError("the generator (model=latent_flow) trains on latents: choose data=latents (the mesh data "
+                          "set goes to data.meshes, e.g. data@data.meshes=corpus)")
+    for part in ("encoder", "latent", "decoder", "loss"):
+        if cfg.model.get(part) is not None:
+            raise ConfigError(f"model.{part} belongs to the Topo-VAE, not the generator: remove it "
+                              f"(override /{part}: null in the experiment, or ~{part} on the command line)")
+    for part in ("structure", "dit"):
+        if cfg.model.get(part) is None:
+            raise ConfigError(f"model.{part} is missing: choose the networks with generator=<option> (conf/generator)")
+    check_resolution(cfg.data.meshes.res, "data.meshes.res", error=ConfigError)
+    vae = cfg.data.get("vae")
+    if vae is not None and not Path(str(vae)).expanduser().is_file():
+        raise ConfigError(f"data.vae: VAE weights file not found: {vae}")
+    src = cfg.data.meshes.get("source")
+    if src is not None and "root" in list(src.keys()):
+        if OmegaConf.is_missing(src, "root"):
+            raise ConfigError("missing mandatory value data.meshes.source.root: set it on the command line")
+        if not Path(str(src.root)).expanduser().is_dir():
+            raise ConfigError(f"data.meshes.source.root: folder not found: {src.root}")
+    if cfg.get("eval_resolutions") is not None:
+        raise ConfigError("eval_resolutions is for the Topo-VAE; the generator's test samples at its trained "
+                          "resolution: leave it null")
+    cbs = cfg.get("callbacks") or {}
+    for name in VAE_ONLY_CALLBACKS:
+        if cbs.get(name) is not None:
+            raise ConfigError(f"callbacks.{name} drives the Topo-VAE's curriculum; set callbacks.{name}=null for the "
+                              f"generator")
+    ckpt = cfg.get("ckpt_path")
+    if ckpt not in (None, "last") and not Path(str(ckpt)).is_file():
+        raise ConfigError(f"ckpt_path: checkpoint not found: {ckpt}")
+
+
 def instantiate_list(cfg: DictConfig | None, what: str) -> list:
     """Instantiate every non-null ``_target_`` entry of a dict-of-named-configs group."""
     out = []
@@ -122,9 +172,13 @@ def build(cfg: DictConfig, extra_callbacks: list | None = None):
     if cfg.get("torch_threads"):
         torch.set_num_threads(int(cfg.torch_threads))
     L.seed_everything(cfg.seed, workers=True)
-    log.info("data: %s", cfg.data.source.get("_target_", "?"))
+    log.info("data: %s", OmegaConf.select(cfg, "data.source._target_")
+             or OmegaConf.select(cfg, "data.meshes.source._target_", default="?"))
     datamodule = hydra.utils.instantiate(cfg.data)
-    model = hydra.utils.instantiate(cfg.model)
+    # a data module may supply model arguments only the data knows (the latent generator's classes,
+    # latent statistics and VAE): LatentDataModule.model_kwargs, which encodes the latents first
+    kwargs = datamodule.model_kwargs() if hasattr(datamodule, "model_kwargs") else {}
+    model = hydra.utils.instantiate(cfg.model, **kwargs)
     callbacks = instantiate_list(cfg.get("callbacks"), "callbacks") + list(extra_callbacks or [])
     loggers = instantiate_list(cfg.get("logger"), "logger")
     trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)

@@ -1,0 +1,257 @@
+"""The two-stage latent generator: structure (which voxels) then features (their latents).
+
+    gen = LatentGenerator(StructureFlow(4), SparseLatentDiT(4, 8), classes, mean, std, latent_res=16, res=64)
+    losses = gen.losses(coords, feats, labels, latent_res=16)          # training (both stages)
+    samples = gen.sample(8, "spur_gear", steps=25, cfg=3.0, seed=0)     # [GeneratedLatent, ...]
+
+Latent features are standardised per channel with the training set's statistics (``latent_mean``,
+``latent_std``) before the flow sees them, and mapped back after sampling, so that the flow's data
+have roughly unit scale whatever VAE produced them. Classifier-free guidance: labels are replaced by
+the "no class" label with probability ``label_dropout`` in training; sampling with ``cfg`` != 1 runs
+the conditional and the unconditional pass as one batch and mixes their velocities.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+
+from topomesh.generation import flow
+from topomesh.generation.sparse_dit import SparseLatentDiT
+from topomesh.generation.structure import StructureFlow, occupancy_grid, occupancy_signal, signal_to_coords
+from topomesh.models.sparse.tensor import SparseVoxelTensor
+
+
+class UnknownClassError(ValueError):
+    """A class name that the generator was not trained on (the message lists the known ones)."""
+
+
+@dataclass
+class GeneratedLatent:
+    """One sampled latent (CPU): coords (N, 3) int64 in [0, latent_res), feats (N, C) float32 in the
+    VAE's latent scale, its class label (None: unconditional) and the latent resolution."""
+
+    coords: torch.Tensor
+    feats: torch.Tensor
+    label: str | None
+    latent_res: int
+
+    @property
+    def num_voxels(self) -> int:
+        return int(self.coords.shape[0])
+
+
+class LatentGenerator(nn.Module):
+    """Args:
+        structure: stage 1 (``StructureFlow``).  dit: stage 2 (``SparseLatentDiT``); both with
+            ``num_classes == len(classes)``.
+        classes: the class names, in label order.
+        latent_mean, latent_std: (C,) per-channel statistics of the training latents.
+        latent_res: the latent grid resolution sampled by default.  res: the VAE grid resolution of it.
+        threshold: of the sampled occupancy signal (0: the midpoint of -1 / +1).
+    """
+
+    def __init__(self, structure: StructureFlow, dit: SparseLatentDiT, classes: Sequence[str],
+                 latent_mean: Sequence[float], latent_std: Sequence[float], latent_res: int, res: int,
+                 threshold: float = 0.0):
+        super().__init__()
+        classes = [str(c) for c in classes]
+        if len(set(classes)) != len(classes):
+            raise ValueError(f"class names must be unique, got {classes}")
+        for name, net in (("structure", structure), ("dit", dit)):
+            if net.cond.num_classes != len(classes):
+                raise ValueError(f"the {name} network has {net.cond.num_classes} classes, the generator "
+                                 f"{len(classes)}")
+        mean = torch.as_tensor(latent_mean, dtype=torch.float32)
+        std = torch.as_tensor(latent_std, dtype=torch.float32)
+        if mean.shape != (dit.latent_channels,) or std.shape != mean.shape or not bool((std > 0).all()):
+            raise ValueError(f"latent_mean and latent_std must be ({dit.latent_channels},) with std > 0")
+        structure.check_res(latent_res)
+        self.structure, self.dit, self.classes = structure, dit, classes
+        self.latent_res, self.res, self.threshold = int(latent_res), int(res), float(threshold)
+        self.register_buffer("latent_mean", mean)
+        self.register_buffer("latent_std", std)
+
+    # -- labels and scaling ------------------------------------------------------------------------
+
+    @property
+    def null_label(self) -> int:
+        return len(self.classes)
+
+    @property
+    def latent_channels(self) -> int:
+        return self.dit.latent_channels
+
+    def label_id(self, name: str | None) -> int:
+        """The label of a class name; None -> the unconditional label."""
+        if name is None:
+            return self.null_label
+        if name not in self.classes:
+            raise UnknownClassError(f"unknown class {name!r}; known classes: {', '.join(self.classes) or '(none)'}")
+        return self.classes.index(name)
+
+    def normalize(self, feats: torch.Tensor) -> torch.Tensor:
+        return (feats - self.latent_mean) / self.latent_std
+
+    def denormalize(self, feats: torch.Tensor) -> torch.Tensor:
+        return feats * self.latent_std + self.latent_mean
+
+    # -- training ----------------------------------------------------------------------------------
+
+    def drop_labels(self, labels: torch.Tensor, p: float, generator: torch.Generator | None = None) -> torch.Tensor:
+        """Labels with a fraction ``p`` replaced by the unconditional label (classifier-free guidance)."""
+        if p <= 0:
+            return labels
+        u = torch.rand(labels.shape, generator=generator) if generator is not None else torch.rand(labels.shape)
+        return torch.where(u.to(labels.device) < p, torch.full_like(labels, self.null_label), labels)
+
+    def losses(self, coords: torch.Tensor, feats: torch.Tensor, labels: torch.Tensor, latent_res: int, *,
+               label_dropout: float = 0.1, t_sampling: str = "logit_normal",
+               generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        """Flow-matching losses of both stages on a batch of latents.
+
+        Args:
+            coords: (N, 4) int64 (batch, x, y, z) latent voxels.  feats: (N, C) latent means (VAE scale).
+            labels: (B,) int64 class labels (``null_label`` for unlabelled items).
+            latent_res: R of the latent grid.
+        Returns:
+            {"structure": scalar, "latent": scalar}.
+        """
+        b, dev = labels.shape[0], labels.device
+        lab = self.drop_labels(labels, label_dropout, generator)
+        x0 = occupancy_signal(occupancy_grid(coords, b, latent_res))
+        t = flow.sample_t(b, dev, t_sampling, generator=generator)
+        eps = flow.randn(x0.shape, generator, dev)
+        structure = flow.flow_matching_loss(lambda x, tt: self.structure(x, tt, lab), x0, t, eps)
+        z = SparseVoxelTensor(coords, self.normalize(feats.float()), latent_res, b, validate=False)
+        tz = flow.sample_t(b, dev, t_sampling, generator=generator)
+        eps_z = flow.randn(z.feats.shape, generator, dev)
+        latent = flow.flow_matching_loss(lambda f, tt: self.dit(z.replace(f), tt, lab), z.feats, tz, eps_z,
+                                         t_index=z.batch)
+        return {"structure": structure, "latent": latent}
+
+    # -- sampling ----------------------------------------------------------------------------------
+
+    def _structure_velocity(self, labels: torch.Tensor, cfg: float):
+        guide = cfg != 1.0 and bool((labels != self.null_label).any())
+        null = torch.full_like(labels, self.null_label)
+
+        def velocity(x, t):
+            if not guide:
+                return self.structure(x, t, labels)
+            v = self.structure(torch.cat((x, x)), torch.cat((t, t)), torch.cat((labels, null)))
+            return flow.guided(*v.chunk(2), cfg)
+
+        return velocity
+
+    def _latent_velocity(self, z: SparseVoxelTensor, labels: torch.Tensor, cfg: float):
+        guide = cfg != 1.0 and bool((labels != self.null_label).any())
+        b = z.batch_size
+        null = torch.full_like(labels, self.null_label)
+        if guide:  # the unconditional copy of every grid, as grids B .. 2B - 1 of one batch
+            shifted = z.coords.clone()
+            shifted[:, 0] += b
+            both = SparseVoxelTensor(torch.cat((z.coords, shifted)), torch.cat((z.feats, z.feats)), z.res, 2 * b,
+                                     validate=False)
+
+        def velocity(f, t):
+            if not guide:
+                return self.dit(z.replace(f), t, labels)
+            v = self.dit(both.replace(torch.cat((f, f))), torch.cat((t, t)), torch.cat((labels, null)))
+            return flow.guided(*v.chunk(2), cfg)
+
+        return velocity
+
+    @torch.no_grad()
+    def sample_structure(self, labels: torch.Tensor, latent_res: int | None = None, steps: int = 25,
+                         cfg: float = 3.0, shift: float = 1.0,
+                         generators: Sequence[torch.Generator] | None = None) -> torch.Tensor:
+        """Sampled voxel sets for labels (B,): (N, 4) int64 (batch, x, y, z), unique, sorted, in
+        [0, latent_res). ``generators``: one CPU generator per item (its noise), or None."""
+        r = self.latent_res if latent_res is None else int(latent_res)
+        self.structure.check_res(r)
+        noise = _item_noise([(1, 1, r, r, r)] * labels.shape[0], generators, labels.device)
+        x = flow.euler_sample(self._structure_velocity(labels, cfg), noise, steps, shift)
+        return signal_to_coords(x, self.threshold)
+
+    @torch.no_grad()
+    def sample_features(self, coords: torch.Tensor, labels: torch.Tensor, latent_res: int | None = None,
+                        steps: int = 25, cfg: float = 3.0, shift: float = 1.0,
+                        generators: Sequence[torch.Generator] | None = None) -> torch.Tensor:
+        """Sampled latents (N, C) in the VAE's scale on the voxels ``coords`` (N, 4), sorted by batch
+        index, for labels (B,)."""
+        r = self.latent_res if latent_res is None else int(latent_res)
+        b = labels.shape[0]
+        counts = torch.bincount(coords[:, 0].cpu(), minlength=b).tolist()
+        noise = _item_noise([(n, self.latent_channels) for n in counts], generators, labels.device)
+        z = SparseVoxelTensor(coords, noise, r, b, validate=False)
+        f = flow.euler_sample(self._latent_velocity(z, labels, cfg), noise, steps, shift, batch_size=b)
+        return self.denormalize(f)
+
+    @torch.no_grad()
+    def sample(self, num: int, class_name: str | None = None, *, steps: int = 25, cfg: float = 3.0,
+               seed: int = 0, latent_res: int | None = None, batch_size: int = 64, shift: float = 1.0,
+               structure_steps: int | None = None) -> list[GeneratedLatent]:
+        """``num`` latents of class ``class_name`` (None: unconditional), computed on this module's device.
+
+        Item k's noise comes from a CPU generator seeded with ``(seed, k)``, so a seed gives the same
+        shapes on every device (up to floating-point differences) and for every ``batch_size``.
+        ``structure_steps`` (default ``steps``): Euler steps of stage 1.
+        Raises UnknownClassError for a class the generator does not know, ValueError for num or steps < 1.
+        """
+        if num < 1:
+            raise ValueError(f"the number of samples must be >= 1, got {num}")
+        if steps < 1 or (structure_steps is not None and structure_steps < 1):
+            raise ValueError(f"steps must be >= 1, got {steps} (structure_steps {structure_steps})")
+        if batch_size < 1:
+            raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        label = self.label_id(class_name)
+        dev = self.latent_mean.device
+        r = self.latent_res if latent_res is None else int(latent_res)
+        out: list[GeneratedLatent] = []
+        was_training = self.training
+        self.eval()
+        try:
+            for start in range(0, num, batch_size):
+                b = min(batch_size, num - start)
+                gens = [torch.Generator().manual_seed(int(seed) * 1_000_003 + start + k) for k in range(b)]
+                labels = torch.full((b,), label, dtype=torch.long, device=dev)
+                coords = self.sample_structure(labels, r, structure_steps or steps, cfg, shift, gens)
+                feats = self.sample_features(coords, labels, r, steps, cfg, shift, gens)
+                for k in range(b):
+                    m = coords[:, 0] == k
+                    out.append(GeneratedLatent(coords[m, 1:].cpu(), feats[m].float().cpu(), class_name, r))
+        finally:
+            self.train(was_training)
+        return out
+
+    def spec(self) -> dict:
+        """Plain description of the whole generator (the weights file's ``config``)."""
+        return {"structure": self.structure.spec(), "dit": self.dit.spec(), "classes": list(self.classes),
+                "latent_mean": [float(v) for v in self.latent_mean.cpu()],
+                "latent_std": [float(v) for v in self.latent_std.cpu()],
+                "latent_res": self.latent_res, "res": self.res, "threshold": self.threshold}
+
+
+def _item_noise(shapes: Sequence[tuple[int, ...]], generators: Sequence[torch.Generator] | None,
+                device) -> torch.Tensor:
+    """Standard normal noise of each item's shape, concatenated along dim 0: from the item's own
+    CPU generator when given (an item's sample then does not depend on its batch), else fresh."""
+    if generators is not None and len(generators) != len(shapes):
+        raise ValueError(f"need one generator per item ({len(shapes)}), got {len(generators)}")
+    parts = [torch.randn(s, generator=None if generators is None else generators[i]) for i, s in enumerate(shapes)]
+    return torch.cat(parts).to(device)
+
+
+def build_generator(spec: dict) -> LatentGenerator:
+    """A ``LatentGenerator`` from ``LatentGenerator.spec()`` (untrained weights)."""
+    missing = [k for k in ("structure", "dit", "classes", "latent_mean", "latent_std", "latent_res", "res")
+               if k not in spec]
+    if missing:
+        raise ValueError(f"generator config lacks {missing}")
+    return LatentGenerator(StructureFlow(**spec["structure"]), SparseLatentDiT(**spec["dit"]), spec["classes"],
+                           spec["latent_mean"], spec["latent_std"], spec["latent_res"], spec["res"],
+                           spec.get("threshold", 0.0))

@@ -1,0 +1,83 @@
+"""The model card of a generator weights file, generated from what the file says about itself.
+
+Known provenance keys (all optional, plain values):
+
+    status      one paragraph: what this generator is and what replaces it
+    training    {"data": ..., "steps", "epochs", "classes", "res", "latent_res", "hardware", "wall_minutes", ...}
+    evaluation  {"settings": {...}, "classes": {name: metrics}, "mean": {...}, "baseline_mean": {...},
+                 "seconds": {...}}   (``generation.evaluate.evaluate_generator``'s result)
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from topomesh.generation.weights import GeneratorInfo, load_generator
+from topomesh.utils.files import atomic_write
+
+COLUMNS = ("1nna", "cov", "mmd", "watertight", "sharp_frac", "sharp_frac_ref", "num_samples", "num_refs")
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return "—" if math.isnan(v) else f"{v:.4g}"
+    return "—" if v is None else str(v)
+
+
+def model_card(info: GeneratorInfo, size: int | None = None) -> str:
+    """Markdown model card of the generator ``info`` describes (``size``: the file's bytes)."""
+    p, g = info.provenance, info.config["generator"]
+    out = [f"# Model card: {info.path.name}", ""]
+    out += [f"**Status.** {p['status']}", ""] if p.get("status") else []
+    out += ["## Network", "",
+            f"Two-stage latent generator (`topomesh.generation.LatentGenerator`), {info.num_params:,} parameters "
+            f"stored as {info.dtype}" + (f", {size / 1e6:.2f} MB" if size else "") + ".", "",
+            "- structure (stage 1, rectified flow over the dense latent occupancy): "
+            + ", ".join(f"{k}={v}" for k, v in g["structure"].items()),
+            "- latent DiT (stage 2, rectified flow over the occupied voxels' latents): "
+            + ", ".join(f"{k}={v}" for k, v in g["dit"].items()),
+            f"- latent grid {g['latent_res']}³, decoded by the VAE at {g['res']}³; occupancy threshold "
+            f"{g['threshold']}",
+            f"- classes ({len(g['classes'])}): {', '.join(g['classes']) or '(unconditional only)'}; classifier-free "
+            "guidance through the extra 'no class' label", "",
+            "## VAE", "",
+            f"Samples the latent space of the Topo-VAE with state sha256 `{info.vae_sha256}` "
+            f"(file `{info.vae_file}`); `topomesh-generate` refuses another VAE.", ""]
+    train = dict(p.get("training", {}))
+    if train:
+        out += ["## Training", ""]
+        out += [f"- {k}: {json.dumps(v, sort_keys=True) if isinstance(v, (dict, list)) else v}"
+                for k, v in sorted(train.items())]
+        out.append("")
+    ev = p.get("evaluation")
+    if ev:
+        s = ev.get("settings", {})
+        out += ["## Evaluation", "",
+                f"Per class against its held-out shapes; {s.get('points')} points per shape, Euler steps "
+                f"{s.get('steps')}, cfg {s.get('cfg')}, seed {s.get('seed')}. 1-NNA and MMD with the Chamfer "
+                "distance (squared, in the [-1, 1] grid frame; `topomesh.generation.metrics`).", "",
+                "| class | " + " | ".join(COLUMNS) + " |", "|---|" + "---|" * len(COLUMNS)]
+        for name, m in ev.get("classes", {}).items():
+            out.append(f"| {name} | " + " | ".join(_fmt(m.get(c)) for c in COLUMNS) + " |")
+        if ev.get("mean"):
+            out.append("| **mean** | " + " | ".join(_fmt(ev["mean"].get(c)) for c in COLUMNS) + " |")
+        if ev.get("baseline_mean"):
+            out.append("| *baseline: training shapes through the VAE* | "
+                       + " | ".join(_fmt(ev["baseline_mean"].get(c)) for c in COLUMNS) + " |")
+        sec = ev.get("seconds")
+        if sec:
+            out += ["", "Seconds: " + ", ".join(f"{k} {_fmt(float(v))}" for k, v in sec.items())
+                    + (f" ({ev['device']})" if ev.get("device") else "") + "."]
+        out.append("")
+    out += ["## Provenance", "", "```json", json.dumps(p, indent=2, sort_keys=True), "```", ""]
+    return "\n".join(out)
+
+
+def write_card(weights, card) -> Path:
+    """Render the card of the generator file ``weights`` into ``card``; returns its path."""
+    _, info = load_generator(weights)
+    text = model_card(info, Path(weights).stat().st_size)
+    atomic_write(Path(card), text.encode())
+    return Path(card)

@@ -1,0 +1,115 @@
+"""Stage 1, the structure: which latent voxels exist.
+
+The occupancy of the latent grid (R³, the VAE's latent resolution: 16³ for a 64³ VAE with two
+downsamplings) is a dense binary volume. ``StructureFlow`` is a DiT over its p³ patches that
+predicts the rectified-flow velocity of the volume encoded as ±1 (``occupancy_signal``); a sample is
+thresholded at 0 into a sparse voxel set (``signal_to_coords``). TRELLIS first compresses the
+occupancy with a VAE; at these resolutions the volume itself is small enough to model directly.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from topomesh.generation.layers import AdaLNBlock, Conditioning, FinalLayer, SelfAttention
+from topomesh.models.fourier import FourierFeatures
+
+
+def occupancy_grid(coords: torch.Tensor, batch_size: int, res: int) -> torch.Tensor:
+    """(B, 1, R, R, R) float32 volume, 1 at the voxels ``coords`` (N, 4) = (batch, x, y, z), else 0."""
+    out = torch.zeros((batch_size, 1, res, res, res), device=coords.device)
+    if coords.numel():
+        b, x, y, z = coords.long().unbind(dim=1)
+        out[b, 0, x, y, z] = 1.0
+    return out
+
+
+def occupancy_signal(occ: torch.Tensor) -> torch.Tensor:
+    """Occupancy {0, 1} -> the flow's data {-1, +1}."""
+    return 2.0 * occ - 1.0
+
+
+def signal_to_coords(x: torch.Tensor, threshold: float = 0.0) -> torch.Tensor:
+    """Voxels where a sampled signal (B, 1, R, R, R) exceeds ``threshold``: (N, 4) int64 (batch, x, y, z),
+    unique and sorted by (batch, x, y, z)."""
+    if x.dim() != 5 or x.shape[1] != 1:
+        raise ValueError(f"expected a (B, 1, R, R, R) signal, got {tuple(x.shape)}")
+    return torch.nonzero(x[:, 0] > threshold)
+
+
+def patchify(x: torch.Tensor, p: int) -> torch.Tensor:
+    """(B, C, R, R, R) -> (B, (R/p)³, C p³) tokens in (i, j, k) patch order."""
+    b, c, r = x.shape[0], x.shape[1], x.shape[2]
+    n = r // p
+    x = x.reshape(b, c, n, p, n, p, n, p).permute(0, 2, 4, 6, 1, 3, 5, 7)
+    return x.reshape(b, n ** 3, c * p ** 3)
+
+
+def unpatchify(tokens: torch.Tensor, c: int, p: int, n: int) -> torch.Tensor:
+    """Inverse of ``patchify``: (B, n³, C p³) -> (B, C, n p, n p, n p)."""
+    b = tokens.shape[0]
+    x = tokens.reshape(b, n, n, n, c, p, p, p).permute(0, 4, 1, 5, 2, 6, 3, 7)
+    return x.reshape(b, c, n * p, n * p, n * p)
+
+
+def patch_centres(n: int, device) -> torch.Tensor:
+    """(n³, 3) centres of an n³ patch grid in [-1, 1] (``patchify`` order)."""
+    r = (torch.arange(n, device=device, dtype=torch.float32) + 0.5) * (2.0 / n) - 1.0
+    return torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
+
+
+class StructureFlow(nn.Module):
+    """Velocity of the occupancy signal: DiT over p³ patches with full attention.
+
+    Positions enter as Fourier features of the patch centres in [-1, 1], so the same weights run at
+    any grid resolution divisible by ``patch_size`` (the progressive curriculum).
+
+    Args:
+        num_classes: class labels (label ``num_classes`` = unconditional).
+        channels, depth, num_heads, mlp_ratio: the transformer.  patch_size: p.
+        pos_freqs: Fourier octaves of the positions.
+    """
+
+    def __init__(self, num_classes: int, channels: int = 128, depth: int = 4, num_heads: int = 4,
+                 patch_size: int = 2, mlp_ratio: float = 4.0, pos_freqs: int = 6):
+        super().__init__()
+        if patch_size < 1:
+            raise ValueError(f"patch_size must be >= 1, got {patch_size}")
+        self._spec = {"num_classes": int(num_classes), "channels": int(channels), "depth": int(depth),
+                      "num_heads": int(num_heads), "patch_size": int(patch_size), "mlp_ratio": float(mlp_ratio),
+                      "pos_freqs": int(pos_freqs)}
+        self.patch_size = patch_size
+        tokens_in = patch_size ** 3
+        self.embed = nn.Linear(tokens_in, channels)
+        self.pos = FourierFeatures(3, pos_freqs)
+        self.pos_proj = nn.Linear(self.pos.out_dim, channels)
+        self.cond = Conditioning(channels, num_classes)
+        self.attn = nn.ModuleList(SelfAttention(channels, num_heads) for _ in range(depth))
+        self.blocks = nn.ModuleList(AdaLNBlock(channels, channels, mlp_ratio) for _ in range(depth))
+        self.final = FinalLayer(channels, channels, tokens_in)
+
+    def spec(self) -> dict:
+        """The constructor arguments (plain values): ``StructureFlow(**spec)`` rebuilds the network."""
+        return dict(self._spec)
+
+    @property
+    def null_label(self) -> int:
+        return self.cond.null_label
+
+    def check_res(self, res: int) -> None:
+        if res % self.patch_size:
+            raise ValueError(f"the structure grid resolution {res} is not divisible by patch_size {self.patch_size}")
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+        """x (B, 1, R, R, R) signal at times t (B,) with labels (B,) -> velocity (B, 1, R, R, R)."""
+        if x.dim() != 5 or x.shape[1] != 1 or not (x.shape[2] == x.shape[3] == x.shape[4]):
+            raise ValueError(f"expected a (B, 1, R, R, R) signal, got {tuple(x.shape)}")
+        r, p = x.shape[2], self.patch_size
+        self.check_res(r)
+        n = r // p
+        h = self.embed(patchify(x, p)) + self.pos_proj(self.pos(patch_centres(n, x.device)))[None]
+        c = self.cond(t, labels)
+        for attn, blk in zip(self.attn, self.blocks, strict=True):
+            h = blk(h, c, attn)
+        return unpatchify(self.final(h, c), 1, p, n)

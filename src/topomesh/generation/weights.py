@@ -1,0 +1,180 @@
+"""The generator's weights file: plain tensors and dicts, read back only with
+``torch.load(weights_only=True)`` (the format of ``topomesh.pretrained.weights``, whose loading,
+checksum and plain-value helpers it uses).
+
+    {"format": "topomesh.generation.weights", "format_version": 1,
+     "dtype": "float16" | "float32",
+     "state_dict": {name: tensor},        # LatentGenerator.state_dict()
+     "state_sha256": hex,                 # corruption check
+     "config": {"generator": LatentGenerator.spec(),           # networks, classes, latent statistics
+                "vae": {"state_sha256": hex, "file": name}},   # the VAE whose latents it learnt
+     "provenance": {...}}
+
+The generator samples latents of one VAE: ``config["vae"]["state_sha256"]`` is that VAE's
+``latent_cache.vae_digest``, and ``check_vae`` refuses another one.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from topomesh.generation.generator import LatentGenerator, build_generator
+from topomesh.pretrained.spec import SpecError, check_plain
+from topomesh.pretrained.weights import (
+    WeightsError,
+    checkpoint_meta,
+    resolve_device,
+    state_digest,
+    torch_load_safe,
+)
+from topomesh.utils.files import atomic_write
+
+FORMAT = "topomesh.generation.weights"
+FORMAT_VERSION = 1
+DEFAULT_GENERATOR = Path(__file__).resolve().parent / "weights" / "generator.pt"
+CKPT_PREFIX = "generator."  # LatentFlowModule keeps the LatentGenerator as ``self.generator``
+CKPT_KEY = "topomesh_generator"  # the checkpoint entry with the generator's spec and VAE (on_save_checkpoint)
+
+
+@dataclass(frozen=True)
+class GeneratorInfo:
+    """What came with the generator: the file, dtype, config, provenance and parameter count."""
+
+    path: Path
+    dtype: str
+    config: dict
+    provenance: dict = field(default_factory=dict)
+    num_params: int = 0
+
+    @property
+    def classes(self) -> list[str]:
+        return list(self.config["generator"]["classes"])
+
+    @property
+    def vae_sha256(self) -> str:
+        return str(self.config["vae"]["state_sha256"])
+
+    @property
+    def vae_file(self) -> str:
+        return str(self.config["vae"].get("file", ""))
+
+    @property
+    def res(self) -> int:
+        return int(self.config["generator"]["res"])
+
+    @property
+    def latent_res(self) -> int:
+        return int(self.config["generator"]["latent_res"])
+
+
+def _check_config(config, where) -> dict:
+    if not isinstance(config, dict) or not isinstance(config.get("generator"), dict) \
+            or not isinstance(config.get("vae"), dict) or not config["vae"].get("state_sha256"):
+        raise WeightsError(f"{where}: the config must hold 'generator' (its spec) and 'vae' (with state_sha256)")
+    try:
+        check_plain(config, "config")
+    except SpecError as exc:
+        raise WeightsError(f"{where}: {exc}") from exc
+    return config
+
+
+def save_generator(path, generator: LatentGenerator, vae: Mapping, provenance: Mapping | None = None, *,
+                   fp16: bool = False) -> int:
+    """Write the generator (float16 tensors with ``fp16``) with the VAE's identity ``vae``
+    ({"state_sha256", "file"}) and a plain ``provenance`` dict, atomically; returns the bytes written."""
+    config = _check_config({"generator": generator.spec(), "vae": dict(vae)}, path)
+    provenance = dict(provenance or {})
+    try:
+        check_plain(provenance, "provenance")
+    except SpecError as exc:
+        raise WeightsError(f"cannot save {path}: {exc}") from exc
+    state = {}
+    for k, t in generator.state_dict().items():
+        t = t.detach().cpu().clone()
+        state[k] = t.half() if fp16 and t.is_floating_point() else t
+    payload = {"format": FORMAT, "format_version": FORMAT_VERSION, "dtype": "float16" if fp16 else "float32",
+               "state_dict": state, "state_sha256": state_digest(state), "config": config, "provenance": provenance}
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    atomic_write(Path(path), buf.getvalue())
+    return len(buf.getvalue())
+
+
+def read_generator(path) -> dict:
+    """The checked contents of a generator weights file; WeightsError otherwise."""
+    p = Path(path)
+    obj = torch_load_safe(p)
+    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
+        if isinstance(obj, dict) and obj.get("format") == "topomesh.pretrained.weights":
+            raise WeightsError(f"{p}: a Topo-VAE weights file, not a generator (pass it as the VAE)")
+        if isinstance(obj, dict) and "pytorch-lightning_version" in obj:
+            raise WeightsError(f"{p}: a Lightning checkpoint; export it first "
+                               f"(python -m topomesh.cli.export_generator {p} OUT.pt)")
+        raise WeightsError(f"{p}: not a topomesh generator file (no format {FORMAT!r} marker)")
+    if obj.get("format_version") != FORMAT_VERSION:
+        raise WeightsError(f"{p}: generator format version {obj.get('format_version')!r}; this topomesh reads "
+                           f"version {FORMAT_VERSION}")
+    state = obj.get("state_dict")
+    if not isinstance(state, dict) or not state or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise WeightsError(f"{p}: the state_dict entry is missing or not a dict of tensors")
+    if obj.get("state_sha256") != state_digest(state):
+        raise WeightsError(f"{p}: the weights do not match their checksum (the file is corrupt)")
+    _check_config(obj.get("config"), p)
+    try:
+        check_plain(obj.get("provenance", {}), "provenance")
+    except SpecError as exc:
+        raise WeightsError(f"{p}: {exc}") from exc
+    return obj
+
+
+def _build(spec: dict, state: Mapping, where) -> LatentGenerator:
+    try:
+        gen = build_generator(spec)
+    except (TypeError, ValueError) as exc:
+        raise WeightsError(f"{where}: the generator config cannot be built: {exc}") from exc
+    try:
+        gen.load_state_dict({k: v.float() if v.is_floating_point() else v for k, v in state.items()}, strict=True)
+    except RuntimeError as exc:
+        first = " ".join(s.strip() for s in str(exc).splitlines()[:3])
+        raise WeightsError(f"{where}: the weights do not fit the generator of the config: {first}") from exc
+    return gen
+
+
+def load_generator(path=None, device="cpu") -> tuple[LatentGenerator, GeneratorInfo]:
+    """The generator of a weights file (default: the shipped ``DEFAULT_GENERATOR``) in eval mode on
+    ``device``, with its ``GeneratorInfo``. WeightsError for a missing, corrupt, unsafe or mismatched
+    file; ValueError for a bad device."""
+    dev = resolve_device(device)
+    p = Path(DEFAULT_GENERATOR if path is None else path)
+    obj = read_generator(p)
+    gen = _build(obj["config"]["generator"], obj["state_dict"], p).to(dev).eval()
+    n = sum(t.numel() for t in gen.parameters())
+    return gen, GeneratorInfo(path=p, dtype=obj["dtype"], config=obj["config"],
+                              provenance=dict(obj.get("provenance", {})), num_params=n)
+
+
+def checkpoint_generator(path) -> tuple[LatentGenerator, dict, dict]:
+    """(generator, config, checkpoint facts) of a Lightning checkpoint of ``LatentFlowModule``
+    (read with ``weights_only=True``)."""
+    p = Path(path)
+    ckpt = torch_load_safe(p)
+    if not isinstance(ckpt, dict) or "pytorch-lightning_version" not in ckpt or CKPT_KEY not in ckpt:
+        raise WeightsError(f"{p}: not a Lightning checkpoint of a topomesh generator (no {CKPT_KEY!r} entry)")
+    config = _check_config(ckpt[CKPT_KEY], p)
+    state = {k[len(CKPT_PREFIX):]: v for k, v in ckpt.get("state_dict", {}).items() if k.startswith(CKPT_PREFIX)}
+    if not state:
+        raise WeightsError(f"{p}: the checkpoint's state_dict has no {CKPT_PREFIX}* entries")
+    return _build(config["generator"], state, p), config, checkpoint_meta(ckpt)
+
+
+def check_vae(info: GeneratorInfo, vae_sha256: str, vae_path) -> None:
+    """ValueError unless the VAE (state sha256 ``vae_sha256``) is the one the generator was trained on."""
+    if vae_sha256 != info.vae_sha256:
+        raise ValueError(f"the generator {info.path.name} was trained on the latents of VAE "
+                         f"{info.vae_sha256[:12]} ({info.vae_file or 'unnamed'}), but {vae_path} is VAE "
+                         f"{vae_sha256[:12]}: pass the matching --vae, or retrain the generator on this VAE's latents")
