@@ -15,6 +15,7 @@ import pytest
 import torch
 
 from tests.lit.cfg import QUIET, compose_cfg
+from topomesh.cli.common import ConfigError, build
 from topomesh.cli.eval import run_eval
 from topomesh.cli.train import run_train
 
@@ -167,6 +168,23 @@ def test_train_script_prepares_with_worker_processes(tmp_path):
               f"hydra.run.dir={run}", "trainer.enable_progress_bar=false"], tmp_path, tmp_path / "fresh-cache")
     assert r.returncode == 0, r.stderr[-3000:]
     assert (run / "checkpoints" / "last.ckpt").is_file() and "bootstrapping phase" not in r.stderr
+
+
+def test_init_weights_starts_a_new_run_from_a_checkpoint(smoke_run, tmp_path, cache_dir):
+    run, _, _ = smoke_run
+    ckpt = run / "checkpoints" / "last.ckpt"
+    cfg = compose_cfg("train", tmp_path, ["experiment=smoke", *QUIET, f"init_weights={ckpt}"], cache=cache_dir)
+    _, model, _ = build(cfg)
+    saved = torch.load(ckpt, map_location="cpu", weights_only=True)["state_dict"]
+    own = model.net.state_dict()
+    assert all(torch.equal(own[k], saved[f"net.{k}"]) for k in own)
+    fresh = build(compose_cfg("train", tmp_path, ["experiment=smoke", *QUIET], cache=cache_dir))[1].net.state_dict()
+    assert not all(torch.equal(own[k], fresh[k]) for k in own)  # not what a fresh model starts from
+    # another architecture does not fit: one line naming the first mismatching tensor
+    cfg = compose_cfg("train", tmp_path, ["experiment=smoke", *QUIET, f"init_weights={ckpt}",
+                                          "model.encoder.out_channels=24"], cache=cache_dir)
+    with pytest.raises(ConfigError, match="does not fit this model"):
+        build(cfg)
 
 
 def test_cli_rejects_bad_config_with_a_clear_message(tmp_path, cache_dir):

@@ -162,6 +162,23 @@ def instantiate_list(cfg: DictConfig | None, what: str) -> list:
     return out
 
 
+def init_network(model, path: str) -> None:
+    """Start ``model``'s network (``TopoVAE.net``) from a weights file or a run's checkpoint: its shapes
+    must match (ConfigError naming the first mismatch otherwise)."""
+    from topomesh.pretrained.weights import WeightsError, network_state
+
+    try:
+        state = network_state(path)
+    except (WeightsError, FileNotFoundError) as exc:
+        raise ConfigError(f"init_weights: {exc}") from exc
+    own = model.net.state_dict()
+    bad = [k for k in own if k not in state or state[k].shape != own[k].shape] + [k for k in state if k not in own]
+    if bad:
+        raise ConfigError(f"init_weights: {path} does not fit this model (first mismatch: {bad[0]})")
+    model.net.load_state_dict(state)
+    log.info("network initialised from %s", path)
+
+
 def build(cfg: DictConfig, extra_callbacks: list | None = None):
     """(datamodule, model, trainer) from a config, checked first; the trainer gets the callbacks of
     ``cfg.callbacks`` (none when it is null) and ``extra_callbacks``."""
@@ -179,6 +196,8 @@ def build(cfg: DictConfig, extra_callbacks: list | None = None):
     # latent statistics and VAE): LatentDataModule.model_kwargs, which encodes the latents first
     kwargs = datamodule.model_kwargs() if hasattr(datamodule, "model_kwargs") else {}
     model = hydra.utils.instantiate(cfg.model, **kwargs)
+    if cfg.get("init_weights"):
+        init_network(model, str(cfg.init_weights))
     callbacks = instantiate_list(cfg.get("callbacks"), "callbacks") + list(extra_callbacks or [])
     loggers = instantiate_list(cfg.get("logger"), "logger")
     trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)

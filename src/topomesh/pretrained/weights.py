@@ -212,6 +212,20 @@ def checkpoint_state(ckpt: Mapping, path) -> dict[str, torch.Tensor]:
     return state
 
 
+def network_state(path) -> dict[str, torch.Tensor]:
+    """The ``MeshAutoencoder`` state (float32) of a weights file or of a Lightning checkpoint of
+    ``TopoVAE``, read with ``weights_only``: the starting point of a fine-tuning run."""
+    p = Path(path)
+    obj = torch_load_safe(p)
+    if isinstance(obj, dict) and obj.get("format") == FORMAT:
+        state = _checked(obj, p)["state_dict"]
+    elif isinstance(obj, dict) and "pytorch-lightning_version" in obj:
+        state = checkpoint_state(obj, p)
+    else:
+        raise WeightsError(f"{p}: neither a topomesh weights file nor a Lightning checkpoint")
+    return {k: v.float() if v.is_floating_point() else v for k, v in state.items()}
+
+
 def checkpoint_meta(ckpt: Mapping) -> dict:
     """Plain facts of a Lightning checkpoint: steps, epoch, Lightning version, module hyper-parameters."""
     meta = {"global_step": ckpt.get("global_step"), "epoch": ckpt.get("epoch"),
