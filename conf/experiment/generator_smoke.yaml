@@ -27,7 +27,7 @@ data:
     res: 32
     holdout: false
     num_val: 2
-    num_test: 2
+    num_test: 4   # every item (2 per class): the test scores each class against 2 references
     source:
       kinds: [box, tube]
 

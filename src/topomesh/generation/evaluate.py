@@ -82,9 +82,10 @@ def _mean(rows: Sequence[dict], key: str) -> float:
 
 @torch.no_grad()
 def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, references: Mapping[str, Sequence[Reference]],
-                       *, num_samples: int | None = None, steps: int = 25, cfg: float = 3.0, seed: int = 0,
-                       points: int = 2048, baseline: Mapping[str, Sequence[GeneratedLatent]] | None = None,
-                       out_dir=None, render_size: int = 128, max_renders: int = 16, decode_batch_size: int = 16,
+                       *, num_samples: int | None = None, steps: int = 25, cfg: float = 3.0, shift: float = 1.0,
+                       seed: int = 0, points: int = 2048,
+                       baseline: Mapping[str, Sequence[GeneratedLatent]] | None = None, out_dir=None,
+                       render_size: int = 128, max_renders: int = 16, decode_batch_size: int = 16,
                        sample_batch_size: int = 64) -> dict:
     """Evaluate every class of ``references`` that the generator knows (module docstring).
 
@@ -100,7 +101,8 @@ def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, referen
             continue
         n = num_samples or len(refs)
         t0 = time.perf_counter()
-        lat = generator.sample(n, name, steps=steps, cfg=cfg, seed=seed + 7919 * k, batch_size=sample_batch_size)
+        lat = generator.sample(n, name, steps=steps, cfg=cfg, shift=shift, seed=seed + 7919 * k,
+                               batch_size=sample_batch_size)
         _sync(dev)
         t1 = time.perf_counter()
         meshes = decode_latents(vae, lat, batch_size=decode_batch_size)
@@ -118,8 +120,8 @@ def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, referen
         if out is not None:
             _write_class(out, name, meshes, render_size, max_renders)
     result = {"classes": per_class, "mean": {key: _mean(list(per_class.values()), key) for key in REPORTED},
-              "seconds": timing, "settings": {"steps": steps, "cfg": cfg, "seed": seed, "points": points,
-                                              "num_samples": num_samples}}
+              "seconds": timing, "settings": {"steps": steps, "cfg": cfg, "shift": shift, "seed": seed,
+                                              "points": points, "num_samples": num_samples}}
     if base:
         result["baseline"] = base
         result["baseline_mean"] = {key: _mean(list(base.values()), key) for key in REPORTED}

@@ -173,8 +173,8 @@ class LatentFlowModule(L.LightningModule):
         folder = Path(self.trainer.default_root_dir) / self.test_prefix / "generation"
         t0 = time.perf_counter()
         result = evaluate_generator(self.generator, self.vae(), self._refs, num_samples=self.test_samples,
-                                    steps=self.sample_steps, cfg=self.sample_cfg, seed=self.seed,
-                                    points=self.test_points,
+                                    steps=self.sample_steps, cfg=self.sample_cfg, shift=self.sample_shift,
+                                    seed=self.seed, points=self.test_points,
                                     baseline=self._baseline_latents() if self.test_baseline else None,
                                     out_dir=folder if self.trainer.is_global_zero else None,
                                     render_size=self.render_size, decode_batch_size=self.decode_batch_size)

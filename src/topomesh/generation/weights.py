@@ -132,7 +132,8 @@ def read_generator(path) -> dict:
     return obj
 
 
-def _build(spec: dict, state: Mapping, where) -> LatentGenerator:
+def generator_from_state(spec: dict, state: Mapping, where) -> LatentGenerator:
+    """A generator built from its spec with ``state`` loaded (strict, in float32); WeightsError naming ``where``."""
     try:
         gen = build_generator(spec)
     except (TypeError, ValueError) as exc:
@@ -152,7 +153,7 @@ def load_generator(path=None, device="cpu") -> tuple[LatentGenerator, GeneratorI
     dev = resolve_device(device)
     p = Path(DEFAULT_GENERATOR if path is None else path)
     obj = read_generator(p)
-    gen = _build(obj["config"]["generator"], obj["state_dict"], p).to(dev).eval()
+    gen = generator_from_state(obj["config"]["generator"], obj["state_dict"], p).to(dev).eval()
     n = sum(t.numel() for t in gen.parameters())
     return gen, GeneratorInfo(path=p, dtype=obj["dtype"], config=obj["config"],
                               provenance=dict(obj.get("provenance", {})), num_params=n)
@@ -169,7 +170,7 @@ def checkpoint_generator(path) -> tuple[LatentGenerator, dict, dict]:
     state = {k[len(CKPT_PREFIX):]: v for k, v in ckpt.get("state_dict", {}).items() if k.startswith(CKPT_PREFIX)}
     if not state:
         raise WeightsError(f"{p}: the checkpoint's state_dict has no {CKPT_PREFIX}* entries")
-    return _build(config["generator"], state, p), config, checkpoint_meta(ckpt)
+    return generator_from_state(config["generator"], state, p), config, checkpoint_meta(ckpt)
 
 
 def check_vae(info: GeneratorInfo, vae_sha256: str, vae_path) -> None:

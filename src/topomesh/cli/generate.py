@@ -1,0 +1,150 @@
+"""``topomesh-generate OUT_DIR``: sample new meshes from the latent generator (TopoMesh §4.4).
+
+    topomesh-generate out/ --class box --num 8 --steps 25 --cfg 3.0 --seed 0
+
+Samples ``--num`` latents of ``--class`` (unconditional without it) with the shipped generator
+(``topomesh/generation/weights/generator.pt``) unless ``--weights`` names another, decodes them with
+the Topo-VAE whose latents it learnt (the shipped one unless ``--vae``; another VAE is refused) into
+watertight meshes, and writes ``OUT_DIR/<class>_<k>.obj`` (in [-1, 1]³), a grid of renders
+``OUT_DIR/grid.png`` and ``OUT_DIR/samples.json`` (per mesh: voxels, faces, watertight; timings).
+``--list-classes`` prints the generator's classes. Bad arguments exit with status 2 and one line on
+stderr; a run whose every sample decodes to no surface exits with 1.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+PROG = "topomesh-generate"
+
+
+def parse_args(argv=None) -> argparse.Namespace:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    ap.add_argument("out_dir", nargs="?", help="output folder (created)")
+    ap.add_argument("--class", dest="class_name", default=None, help="class to sample (default: unconditional)")
+    ap.add_argument("--num", type=int, default=4, help="number of shapes (default 4)")
+    ap.add_argument("--steps", type=int, default=25, help="Euler steps of each stage (default 25)")
+    ap.add_argument("--cfg", type=float, default=3.0, help="classifier-free guidance scale (default 3.0; 1: none)")
+    ap.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
+    ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
+    ap.add_argument("--weights", default=None, help="generator weights file (default: the shipped one)")
+    ap.add_argument("--vae", default=None, help="Topo-VAE weights file (default: the shipped one)")
+    ap.add_argument("--batch-size", type=int, default=64, help="shapes sampled and decoded per batch (default 64)")
+    ap.add_argument("--no-render", action="store_true", help="skip grid.png")
+    ap.add_argument("--list-classes", action="store_true", help="print the generator's classes and exit")
+    return ap.parse_args(argv)
+
+
+def _fail(msg: str) -> int:
+    print(f"{PROG}: error: {msg}", file=sys.stderr)
+    return 2
+
+
+def _check_numbers(args) -> str | None:
+    if args.num < 1:
+        return f"--num must be >= 1, got {args.num}"
+    if args.steps < 1:
+        return f"--steps must be >= 1, got {args.steps}"
+    if not math.isfinite(args.cfg) or args.cfg < 0:
+        return f"--cfg must be a finite number >= 0, got {args.cfg}"
+    if args.batch_size < 1:
+        return f"--batch-size must be >= 1, got {args.batch_size}"
+    for flag, path in (("--weights", args.weights), ("--vae", args.vae)):
+        if path is not None and not Path(path).is_file():
+            return f"{flag}: file not found: {path}"
+    return None
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    if args.out_dir is None and not args.list_classes:
+        return _fail("OUT_DIR is required (or --list-classes)")
+    bad = _check_numbers(args)
+    if bad:
+        return _fail(bad)
+    import torch
+
+    from topomesh.generation.decode import decode_latents
+    from topomesh.generation.evaluate import render_grid
+    from topomesh.generation.generator import UnknownClassError
+    from topomesh.generation.latent_cache import vae_digest
+    from topomesh.generation.metrics import is_watertight
+    from topomesh.generation.weights import check_vae, load_generator
+    from topomesh.lit.artifacts import save_obj
+    from topomesh.pretrained.weights import WeightsError, load_autoencoder, resolve_device
+    from topomesh.render import png_bytes
+    from topomesh.utils.files import atomic_write
+
+    try:
+        dev = resolve_device(args.device)
+    except ValueError as exc:
+        return _fail(str(exc))
+    try:
+        gen, info = load_generator(args.weights, dev)
+    except WeightsError as exc:
+        return _fail(f"bad generator weights: {exc}")
+    if args.list_classes:
+        print("\n".join(info.classes))
+        return 0
+    try:
+        gen.label_id(args.class_name)
+    except UnknownClassError as exc:
+        return _fail(str(exc))
+    try:
+        vae, vinfo = load_autoencoder(args.vae, dev)
+        check_vae(info, vae_digest(vae), vinfo.path)
+    except WeightsError as exc:
+        return _fail(f"bad VAE weights: {exc}")
+    except ValueError as exc:
+        return _fail(str(exc))
+    out = Path(args.out_dir)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        return _fail(f"cannot create {out}: {exc}")
+
+    def sync():
+        if dev.type == "cuda":
+            torch.cuda.synchronize(dev)
+
+    t0 = time.perf_counter()
+    latents = gen.sample(args.num, args.class_name, steps=args.steps, cfg=args.cfg, seed=args.seed,
+                         batch_size=args.batch_size)
+    sync()
+    t1 = time.perf_counter()
+    meshes = decode_latents(vae, latents, batch_size=args.batch_size)
+    sync()
+    t2 = time.perf_counter()
+    stem = args.class_name or "uncond"
+    rows = []
+    for k, m in enumerate(meshes):
+        name = f"{stem}_{k:03d}.obj"
+        if not m.is_empty:
+            save_obj(out / name, m.verts, m.faces)
+        rows.append({"file": None if m.is_empty else name, "latent_voxels": m.latent_voxels,
+                     "faces": int(m.faces.shape[0]), "watertight": is_watertight(m.faces),
+                     "open_edges_closed": m.open_edges, "added_voxels": m.added_voxels})
+    if not args.no_render:
+        atomic_write(out / "grid.png", png_bytes(render_grid([(m.verts, m.faces) for m in meshes], cols=8)))
+    t3 = time.perf_counter()
+    summary = {"class": args.class_name, "num": args.num, "steps": args.steps, "cfg": args.cfg, "seed": args.seed,
+               "device": str(dev), "generator": str(info.path), "vae": str(vinfo.path), "res": info.res,
+               "seconds": {"sample": t1 - t0, "decode": t2 - t1, "write": t3 - t2}, "samples": rows}
+    atomic_write(out / "samples.json", json.dumps(summary, indent=2).encode())
+    n_ok = sum(r["file"] is not None for r in rows)
+    n_tight = sum(r["watertight"] for r in rows)
+    print(f"wrote {n_ok} meshes ({n_tight} watertight) of class {args.class_name or '(unconditional)'} to {out}: "
+          f"sampled in {t1 - t0:.2f} s, decoded at {info.res}^3 in {t2 - t1:.2f} s on {dev}")
+    if n_ok == 0:
+        print(f"{PROG}: every sample decoded to no surface; nothing but samples.json written", file=sys.stderr)
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""The two stages' networks and the generator: shapes, identity start, resolution independence, the
+structure stage's samples are valid sparse grids, seeded sampling, guidance, and both stages learn."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from topomesh.generation.generator import LatentGenerator, UnknownClassError, build_generator
+from topomesh.generation.sparse_dit import SparseLatentDiT
+from topomesh.generation.structure import (
+    StructureFlow,
+    occupancy_grid,
+    occupancy_signal,
+    patchify,
+    signal_to_coords,
+    unpatchify,
+)
+from topomesh.models.sparse.tensor import SparseVoxelTensor, validate_voxel_coords
+
+CLASSES = ["shell", "plane"]
+
+
+def tiny(latent_res: int = 8, channels: int = 4, width: int = 32) -> LatentGenerator:
+    torch.manual_seed(0)
+    return LatentGenerator(StructureFlow(2, width, 2, 2, 2, 2.0, 4),
+                           SparseLatentDiT(2, channels, width, 2, 2, 64, 2.0, 4), CLASSES, [0.5] * channels,
+                           [2.0] * channels, latent_res, latent_res * 4)
+
+
+def randomise(module: torch.nn.Module) -> None:
+    """Non-zero weights everywhere (adaLN-zero starts as the identity with a zero output)."""
+    g = torch.Generator().manual_seed(3)
+    with torch.no_grad():
+        for p in module.parameters():
+            p.copy_(0.2 * torch.randn(p.shape, generator=g))
+
+
+def test_patchify_round_trip():
+    x = torch.randn(2, 1, 8, 8, 8)
+    t = patchify(x, 2)
+    assert t.shape == (2, 64, 8)
+    assert torch.equal(unpatchify(t, 1, 2, 4), x)
+    # a token holds one 2x2x2 block
+    assert torch.equal(t[0, 0], x[0, 0, :2, :2, :2].reshape(-1))
+
+
+def test_occupancy_signal_round_trip():
+    coords = torch.tensor([[0, 1, 2, 3], [0, 0, 0, 0], [1, 7, 7, 7]])
+    occ = occupancy_grid(coords, 2, 8)
+    assert occ.shape == (2, 1, 8, 8, 8) and float(occ.sum()) == 3
+    back = signal_to_coords(occupancy_signal(occ))
+    assert torch.equal(back, coords[torch.argsort(coords[:, 0] * 512 + coords[:, 1] * 64 + coords[:, 2] * 8
+                                                  + coords[:, 3])])
+
+
+def test_untrained_networks_predict_zero_velocity():
+    gen = tiny()
+    x = torch.randn(3, 1, 8, 8, 8)
+    t, lab = torch.rand(3), torch.tensor([0, 1, 2])
+    assert torch.equal(gen.structure(x, t, lab), torch.zeros_like(x))
+    coords = torch.tensor([[0, 1, 1, 1], [0, 2, 1, 1], [2, 0, 0, 0]])
+    z = SparseVoxelTensor(coords, torch.randn(3, 4), 8, 3)
+    assert torch.equal(gen.dit(z, t, lab), torch.zeros(3, 4))
+
+
+def test_networks_run_at_any_resolution_and_condition_on_time_and_class():
+    gen = tiny()
+    randomise(gen)
+    for r in (4, 8, 16):
+        out = gen.structure(torch.randn(2, 1, r, r, r), torch.rand(2), torch.tensor([0, 2]))
+        assert out.shape == (2, 1, r, r, r) and bool(torch.isfinite(out).all())
+    x = torch.randn(1, 1, 8, 8, 8)
+    a = gen.structure(x, torch.tensor([0.3]), torch.tensor([0]))
+    assert not torch.allclose(a, gen.structure(x, torch.tensor([0.7]), torch.tensor([0])))
+    assert not torch.allclose(a, gen.structure(x, torch.tensor([0.3]), torch.tensor([1])))
+    with pytest.raises(ValueError, match="not divisible by patch_size"):
+        gen.structure(torch.randn(1, 1, 7, 7, 7), torch.rand(1), torch.tensor([0]))
+    with pytest.raises(ValueError, match=r"labels must lie in \[0, 2\]"):
+        gen.structure(x, torch.rand(1), torch.tensor([3]))
+
+
+def test_sparse_dit_items_do_not_see_each_other():
+    gen = tiny()
+    randomise(gen)
+    c0 = torch.tensor([[0, 1, 1, 1], [0, 2, 1, 1], [0, 3, 3, 2]])
+    c1 = torch.tensor([[1, 5, 5, 5], [1, 6, 5, 5]])
+    f0, f1 = torch.randn(3, 4), torch.randn(2, 4)
+    t, lab = torch.tensor([0.4, 0.6]), torch.tensor([0, 1])
+    both = gen.dit(SparseVoxelTensor(torch.cat((c0, c1)), torch.cat((f0, f1)), 8, 2), t, lab)
+    alone = gen.dit(SparseVoxelTensor(c0, f0, 8, 1), t[:1], lab[:1])
+    assert torch.allclose(both[:3], alone, atol=1e-5)
+
+
+def test_structure_samples_are_valid_sparse_grids():
+    gen = tiny()
+    randomise(gen.structure)  # an untrained-but-random field: samples anywhere in the grid
+    lat = gen.sample(5, "shell", steps=3, cfg=2.0, seed=4, batch_size=2)
+    assert len(lat) == 5 and any(z.num_voxels for z in lat)
+    for z in lat:
+        assert z.coords.dtype == torch.int64 and z.coords.shape[1] == 3 and z.latent_res == 8
+        assert z.feats.shape == (z.num_voxels, 4) and bool(torch.isfinite(z.feats).all())
+        c4 = torch.cat((torch.zeros_like(z.coords[:, :1]), z.coords), dim=1)
+        validate_voxel_coords(c4, 8)  # integer, in [0, 8), unique
+    # a batch of them is one valid batched grid too
+    coords = gen.sample_structure(torch.tensor([0, 1, 2]), 8, steps=2, cfg=1.0)
+    validate_voxel_coords(coords, 8)
+    assert int(coords[:, 0].max()) <= 2
+
+
+def test_sampling_is_seeded_and_independent_of_the_batch_size():
+    gen = tiny()
+    randomise(gen)
+    a = gen.sample(3, "plane", steps=2, seed=7, batch_size=3)
+    b = gen.sample(3, "plane", steps=2, seed=7, batch_size=1)
+    c = gen.sample(3, "plane", steps=2, seed=8, batch_size=3)
+    for x, y in zip(a, b, strict=True):
+        assert torch.equal(x.coords, y.coords) and torch.allclose(x.feats, y.feats, atol=1e-5)
+    assert any(not torch.equal(x.coords, y.coords) or not torch.allclose(x.feats, y.feats) for x, y in zip(a, c,
+                                                                                                          strict=True))
+
+
+def test_guidance_scale_one_is_the_conditional_model():
+    gen = tiny()
+    randomise(gen)
+    labels = torch.tensor([0, 1])
+    coords = torch.tensor([[0, 1, 1, 1], [0, 2, 2, 2], [1, 3, 3, 3]])
+    g = [torch.Generator().manual_seed(i) for i in range(2)]
+    one = gen.sample_features(coords, labels, 8, steps=2, cfg=1.0, generators=g)
+    g = [torch.Generator().manual_seed(i) for i in range(2)]
+    three = gen.sample_features(coords, labels, 8, steps=2, cfg=3.0, generators=g)
+    assert not torch.allclose(one, three)  # guidance changes the samples
+    # unconditional samples (the null label) are the same at every guidance scale
+    null = torch.full((2,), gen.null_label)
+    u1 = gen.sample_features(coords, null, 8, steps=2, cfg=1.0, generators=[torch.Generator().manual_seed(0)] * 2)
+    u3 = gen.sample_features(coords, null, 8, steps=2, cfg=3.0, generators=[torch.Generator().manual_seed(0)] * 2)
+    assert torch.equal(u1, u3)
+
+
+def test_bad_sampling_arguments_are_refused():
+    gen = tiny()
+    with pytest.raises(UnknownClassError, match="unknown class 'gear'; known classes: shell, plane"):
+        gen.sample(1, "gear")
+    with pytest.raises(ValueError, match="number of samples must be >= 1"):
+        gen.sample(0, "shell")
+    with pytest.raises(ValueError, match="steps must be >= 1"):
+        gen.sample(1, "shell", steps=0)
+
+
+def test_spec_rebuilds_the_same_generator():
+    gen = tiny()
+    randomise(gen)
+    again = build_generator(gen.spec())
+    again.load_state_dict(gen.state_dict())
+    a = gen.sample(2, "shell", steps=2, seed=1)
+    b = again.sample(2, "shell", steps=2, seed=1)
+    assert all(torch.equal(x.coords, y.coords) and torch.equal(x.feats, y.feats) for x, y in zip(a, b, strict=True))
+
+
+def shell_and_plane(r: int = 8) -> tuple[torch.Tensor, torch.Tensor]:
+    """Two class patterns at r³: the shell of the cube [2, 5]³ (class 0) and the plane x = 3 (class 1)."""
+    ar = torch.arange(r)
+    x, y, z = torch.meshgrid(ar, ar, ar, indexing="ij")
+    inside = lambda lo, hi: (x >= lo) & (x <= hi) & (y >= lo) & (y <= hi) & (z >= lo) & (z <= hi)  # noqa: E731
+    shell = inside(2, 5) & ~inside(3, 4)
+    plane = x == 3
+    return torch.nonzero(shell), torch.nonzero(plane)
+
+
+def test_both_stages_learn_two_class_conditional_patterns():
+    """Trained on two fixed shapes (a cube shell and a plane, each with its own latent values), the
+    generator samples the right voxel set for each class and latents near the class's values."""
+    torch.manual_seed(0)
+    gen = LatentGenerator(StructureFlow(2, 32, 2, 2, 2, 2.0, 4), SparseLatentDiT(2, 2, 32, 2, 2, 128, 2.0, 4),
+                          CLASSES, [0.0, 0.0], [1.0, 1.0], 8, 32)
+    shell, plane = shell_and_plane()
+    values = {0: torch.tensor([1.5, -1.0]), 1: torch.tensor([-1.0, 0.5])}
+    opt = torch.optim.AdamW(gen.parameters(), 3e-3)
+    for _ in range(300):
+        labels = torch.tensor([0, 1, 0, 1])
+        coords = torch.cat([torch.cat((torch.full((c.shape[0], 1), b), c), 1)
+                            for b, c in enumerate([shell, plane, shell, plane])])
+        feats = torch.stack([values[int(labels[b])] for b in coords[:, 0]])
+        terms = gen.losses(coords, feats, labels, 8, label_dropout=0.1, t_sampling="logit_normal")
+        opt.zero_grad()
+        (terms["structure"] + terms["latent"]).backward()
+        opt.step()
+    for name, want, value in (("shell", shell, values[0]), ("plane", plane, values[1])):
+        for z in gen.sample(2, name, steps=10, cfg=2.0, seed=5):
+            got = {tuple(c) for c in z.coords.tolist()}
+            ref = {tuple(c) for c in want.tolist()}
+            iou = len(got & ref) / max(len(got | ref), 1)
+            assert iou > 0.8, (name, iou)
+            assert torch.allclose(z.feats.mean(0), value, atol=0.3), (name, z.feats.mean(0))
