@@ -1,17 +1,25 @@
-"""Benchmark Topo-Remesh against mesh2sdf: time per mesh and per stage, CD / ANC against the input.
+"""Benchmark Topo-Remesh (envelope and true surface, L∞ and L2) against mesh2sdf: the paper's Table 1 metrics
+plus grid-scale sharp-edge F1, self-intersecting faces and time, per mesh and per stage.
 
-    python scripts/bench/remesh.py                                  # CPU, res 256, 3 shared meshes
-    python scripts/bench/remesh.py --device cuda --res 512 1024     # GPU (mesh2sdf still on CPU)
-    python scripts/bench/remesh.py --meshes fandisk.obj spot.obj --mesh2sdf-max-res 512
+    python scripts/bench/remesh.py                                  # CPU, res 256, 3 shared meshes, L∞ only
+    python scripts/bench/remesh.py --meshes all --methods all --table docs/eval_remesh/true_surface_256.md \\
+        --dihedral docs/eval_remesh/true_surface_dihedral_256.png --name remesh_true_surface_cpu_256
+    python scripts/bench/remesh.py --device cuda --res 512 1024 --no-mesh2sdf    # GPU (mesh2sdf is CPU only)
 
-mesh2sdf (PyPI ``mesh2sdf``, an optional bench dependency) runs in the same process at the same
-resolution: ``mesh2sdf.compute(v, f, size=res, fix=True, level=2/res, return_mesh=True)`` on the
-mesh scaled into the same fraction of the [-1, 1] cube as ours (so both have the same voxel size),
-i.e. a 1-voxel dilation against our eps. It is skipped above ``--mesh2sdf-max-res`` (default 256:
-at 1024 it takes many minutes per mesh). Warp kernels are compiled / loaded by a warm-up run at
-res 32 first, so the times are steady-state. Writes ``bench/results/remesh_<device>.csv`` (one row per
-mesh, method and resolution) and ``bench/results/remesh_<device>_summary.json`` and prints ratios
-(``--name`` changes the file stem; ``--meshes all`` takes every mesh of the folder).
+Methods: ``envelope_linf`` (today's default), ``true_linf``, ``envelope_l2``, ``true_l2`` (``remesh(...,
+surface=, distance=)``) and ``mesh2sdf`` (PyPI ``mesh2sdf``, an optional bench dependency:
+``mesh2sdf.compute(v, f, size=res, fix=True, level=2/res, return_mesh=True)`` on the mesh scaled into the
+same fraction of the [-1, 1] cube as ours, so both have the same voxel size; skipped above
+``--mesh2sdf-max-res``). Times are wall clock of remeshing plus extraction to a triangle mesh, the best of
+``--repeats`` runs for ours (the machine is shared), after a warm-up at res 32 that compiles the warp
+kernels; torch runs single-threaded (``--threads``).
+
+Metrics against the input (``topomesh.metrics``, GT bounding box into [-1, 1]): CD (Chamfer-L1), CD-L2,
+F1 at tau, ANC, the paper's F1-Sharp, the grid-scale sharp-edge F1 at ``--tau-vox`` voxels of the
+remeshing grid (``grid_sharp_f1``, edges >= 30 degrees), the fraction of self-intersecting faces, and
+watertightness / edge-manifoldness of the output. Writes ``bench/results/<name>.csv`` (one row per mesh and
+method), ``<name>_summary.json`` (means, and the issue's targets checked), and optionally a Markdown table
+(``--table``) and length-weighted dihedral-angle histograms of input vs outputs (``--dihedral``).
 """
 
 from __future__ import annotations
@@ -19,6 +27,7 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import math
 import platform
 import time
 from pathlib import Path
@@ -28,7 +37,14 @@ import torch
 import trimesh
 from tqdm import tqdm
 
-from topomesh.metrics.fidelity import fidelity, sharp_fraction
+from topomesh.geometry import mesh_ops
+from topomesh.metrics import (
+    MetricSettings,
+    edge_angles,
+    evaluate,
+    grid_sharp_f1,
+    self_intersection_fraction,
+)
 from topomesh.remesh.distance import KAPPA
 from topomesh.remesh.io import load_mesh
 from topomesh.remesh.normalize import padding_voxels
@@ -36,29 +52,199 @@ from topomesh.remesh.pipeline import DEFAULT_EPS, remesh
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_MESHES = ["fandisk.obj", "spot.obj", "featuretype.stl"]
-STAGES = ["prepare", "normalise", "bvh", "voxelise", "band", "distance", "flood_fill", "cells", "crossings", "qef",
-          "split"]
+METHODS = ("envelope_linf", "true_linf", "envelope_l2", "true_l2", "mesh2sdf")
+LABEL = {"envelope_linf": "Topo-Remesh L∞, envelope (today)", "true_linf": "Topo-Remesh L∞, true surface",
+         "envelope_l2": "Topo-Remesh L2, envelope", "true_l2": "Topo-Remesh L2, true surface",
+         "mesh2sdf": "Mesh2SDF"}
+STAGES = ["prepare", "normalise", "bvh", "voxelise", "band", "distance", "flood_fill", "true_surface", "cells",
+          "crossings", "qef", "split"]
+SHARP_MESHES = ("fandisk.obj", "featuretype.stl", "plate_holes.stl")  # the issue's sharp-F1 targets
 
 
-def run_ours(v, f, res, distance, eps, device):
-    r = remesh(v, f, res=res, distance=distance, eps=eps, device=device)
-    t0 = time.perf_counter()
-    mesh = r.dmc.to_mesh(world=True)
-    extract = time.perf_counter() - t0
-    return (mesh.verts.double().cpu().numpy(), mesh.faces.cpu().numpy(), r.timings["total"],
-            dict(r.timings, extract_mesh=extract))
+def run_ours(v, f, res, method, eps, device, repeats):
+    """(verts, faces (world), best wall time, stage times of the best run, voxel size, stats)."""
+    surface, distance = method.split("_")
+    best = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        r = remesh(v, f, res=res, distance=distance, eps=eps, device=device, surface=surface)
+        mesh = r.dmc.to_mesh(world=True)
+        if device.startswith("cuda"):
+            torch.cuda.synchronize()
+        dt = time.perf_counter() - t0
+        if best is None or dt < best[0]:
+            best = (dt, r, mesh)
+    dt, r, mesh = best
+    return (mesh.verts.double().cpu(), mesh.faces.cpu(), dt, dict(r.timings), r.dmc.voxel_size, r.stats)
 
 
 def run_mesh2sdf(v, f, res, pad):
+    """mesh2sdf's fixed mesh at the same voxel size as ours: (verts, faces, time, voxel size)."""
     import mesh2sdf
 
+    v = np.asarray(v, dtype=np.float64)
     lo, hi = v.min(0), v.max(0)
     center = (lo + hi) / 2
     scale = 2.0 * (res - 2 * pad) / res / float((hi - lo).max())  # same voxel size as ours
     t0 = time.perf_counter()
-    _, mesh = mesh2sdf.compute((v - center) * scale, f, size=res, fix=True, level=2.0 / res, return_mesh=True)
+    _, mesh = mesh2sdf.compute((v - center) * scale, np.asarray(f), size=res, fix=True, level=2.0 / res,
+                               return_mesh=True)
     dt = time.perf_counter() - t0
-    return np.asarray(mesh.vertices) / scale + center, np.asarray(mesh.faces), dt
+    ov = torch.as_tensor(np.asarray(mesh.vertices) / scale + center, dtype=torch.float64)
+    return ov, torch.as_tensor(np.asarray(mesh.faces), dtype=torch.long), dt, 2.0 / res / scale
+
+
+def mesh_checks(v: torch.Tensor, f: torch.Tensor) -> dict:
+    st = mesh_ops.edge_stats(f)
+    return {"watertight": bool(st.watertight), "edge_manifold": bool(st.edge_manifold), "faces": int(f.shape[0])}
+
+
+def measure(name, method, v_in, f_in, ov, of, dt, voxel, settings, tau_vox) -> dict:
+    m = evaluate(ov, of, v_in, f_in, settings)
+    g = grid_sharp_f1(ov, of, v_in, f_in, voxel, tau_vox=tau_vox)
+    return {"mesh": name, "method": method, "time_s": dt, **mesh_checks(ov, of),
+            "cd": m["cd"], "cd_l2": m["cd_l2"], "f1": m["f1"], "anc": m["anc"], "f1_sharp": m["f1_sharp"],
+            "f1_sharp_vox": g["f1_sharp_vox"], "precision_sharp_vox": g["precision_sharp_vox"],
+            "recall_sharp_vox": g["recall_sharp_vox"], "selfint_frac": self_intersection_fraction(ov, of),
+            "voxel": voxel}
+
+
+def length_weighted_angles(v: torch.Tensor, f: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+    ea = edge_angles(v.double(), f.long())
+    two = ea.face_count == 2
+    e = ea.edges[two]
+    return ea.angles[two].numpy(), (ea.verts[e[:, 0]] - ea.verts[e[:, 1]]).norm(dim=1).numpy()
+
+
+def dihedral_plot(path: Path, per_mesh: dict[str, dict[str, tuple]], res: int) -> None:
+    """One panel per mesh: length-weighted density of dihedral angles, input vs every method (paper Fig. 8)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(per_mesh)
+    fig, axes = plt.subplots(1, len(names), figsize=(5.2 * len(names), 4.0), squeeze=False)
+    bins = np.linspace(0, 180, 73)
+    styles = {"input": ("black", 2.2, "-"), "envelope_linf": ("tab:blue", 1.3, "--"),
+              "true_linf": ("tab:red", 1.6, "-"), "envelope_l2": ("tab:green", 1.3, "--"),
+              "true_l2": ("tab:orange", 1.3, "-"), "mesh2sdf": ("tab:gray", 1.3, ":")}
+    for ax, name in zip(axes[0], names, strict=True):
+        for method, (a, w) in per_mesh[name].items():
+            h, _ = np.histogram(a, bins=bins, weights=w)
+            h = h / max(w.sum(), 1e-30)
+            c, lw, ls = styles[method]
+            ax.step(bins[:-1], np.maximum(h, 1e-7), where="post", color=c, lw=lw, ls=ls,
+                    label="input" if method == "input" else LABEL[method])
+        ax.set_yscale("log")
+        ax.set_ylim(1e-5, 1.5)
+        ax.axvline(30, color="k", lw=0.6, ls=":")
+        ax.set(title=name, xlabel="angle between adjacent face normals (deg)", xlim=(0, 180))
+    axes[0][0].set_ylabel("fraction of edge length")
+    axes[0][-1].legend(fontsize=7, loc="upper right")
+    fig.suptitle(f"Dihedral angles, input vs remeshed at res {res} (length-weighted; dotted: 30 deg)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def fmt(x, nd=3) -> str:
+    if isinstance(x, str):
+        return x
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "–"
+    if isinstance(x, bool):
+        return "yes" if x else "**no**"
+    if isinstance(x, int):
+        return str(x)
+    return f"{x:.{nd}f}" if abs(x) >= 10 ** -nd or x == 0 else f"{x:.2e}"
+
+
+def nanmean(xs) -> float:
+    a = np.array([x for x in xs if x is not None], dtype=float)
+    a = a[~np.isnan(a)]
+    return float(a.mean()) if a.size else math.nan
+
+
+def summarize(rows: list[dict], methods: list[str], closed: set[str]) -> dict:
+    """Means per method over all meshes and over the closed ones, and the issue's targets."""
+    out = {"methods": {}}
+    for m in methods:
+        rs = [r for r in rows if r["method"] == m]
+        rc = [r for r in rs if r["mesh"] in closed]
+        agg = {}
+        for tag, sub in (("all", rs), ("closed", rc)):
+            agg[tag] = {k: nanmean(r[k] for r in sub) for k in ("cd", "cd_l2", "f1", "anc", "f1_sharp",
+                                                                 "f1_sharp_vox", "selfint_frac", "time_s")}
+            agg[tag]["watertight"] = sum(r["watertight"] and r["edge_manifold"] for r in sub)
+            agg[tag]["meshes"] = len(sub)
+        out["methods"][m] = agg
+    by = {(r["mesh"], r["method"]): r for r in rows}
+    targets = {}
+    if "true_linf" in methods and "mesh2sdf" in methods:
+        for k in ("cd", "cd_l2"):
+            ratios = [by[(n, "true_linf")][k] / by[(n, "mesh2sdf")][k] for n in sorted(closed)
+                      if (n, "mesh2sdf") in by and (n, "true_linf") in by]
+            targets[f"{k}_true_over_mesh2sdf_closed"] = {"per_mesh_max": max(ratios) if ratios else math.nan,
+                                                         "mean": nanmean(ratios), "target": 1 / 3}
+    if "true_linf" in methods:
+        sharp = {n: by[(n, "true_linf")]["f1_sharp_vox"] for n in SHARP_MESHES if (n, "true_linf") in by}
+        targets["sharp_f1_vox_true_linf"] = {"per_mesh": sharp, "target": 0.9,
+                                             "met": all(x >= 0.9 for x in sharp.values())}
+        if "true_l2" in methods:
+            targets["linf_ge_l2"] = {n: by[(n, "true_linf")]["f1_sharp_vox"] >= by[(n, "true_l2")]["f1_sharp_vox"]
+                                     for n in SHARP_MESHES if (n, "true_l2") in by and (n, "true_linf") in by}
+        tl = [r for r in rows if r["method"] == "true_linf"]
+        targets["watertight_true_linf"] = {"count": sum(r["watertight"] and r["edge_manifold"] for r in tl),
+                                           "of": len(tl)}
+        targets["selfint_true_linf_over_1e-4"] = sorted(r["mesh"] for r in tl if r["selfint_frac"] > 1e-4)
+        if "envelope_linf" in methods:
+            ratio = {r["mesh"]: r["time_s"] / by[(r["mesh"], "envelope_linf")]["time_s"] for r in tl
+                     if (r["mesh"], "envelope_linf") in by}
+            targets["time_true_over_envelope_linf"] = {
+                "per_mesh": ratio, "geomean": float(np.exp(np.mean(np.log(list(ratio.values()))))) if ratio else 0,
+                "max": max(ratio.values()) if ratio else math.nan, "target": 1.3}
+    out["targets"] = targets
+    return out
+
+
+def write_table(path: Path, rows, summary, methods, closed, args, device_name) -> None:
+    head = ["Method", "Device", "ok", "CD", "CD-L2 ×1e5", "F1", "ANC", "F1-Sharp", "sharp F1 (τ=0.5 vox)",
+            "self-int. faces", "Time (s)"]
+    dev = {m: ("CPU" if m == "mesh2sdf" else args.device.upper()) for m in methods}
+
+    def line(m, tag):
+        a = summary["methods"][m][tag]
+        return [LABEL[m], dev[m], f"{a['watertight']}/{a['meshes']}", fmt(a["cd"], 5), fmt(a["cd_l2"] * 1e5, 3),
+                fmt(a["f1"]), fmt(a["anc"]), fmt(a["f1_sharp"]), fmt(a["f1_sharp_vox"]),
+                f"{a['selfint_frac'] * 100:.4f} %", fmt(a["time_s"], 2)]
+
+    def table(h, body):
+        return "\n".join(["| " + " | ".join(h) + " |", "|" + "---|" * len(h)] + ["| " + " | ".join(b) + " |"
+                                                                               for b in body])
+
+    per = ["mesh", "method", "watertight", "faces", "CD", "CD-L2 ×1e5", "F1", "ANC", "F1-Sharp", "sharp F1 vox",
+           "P / R vox", "self-int.", "time (s)"]
+    body = [[r["mesh"], r["method"], fmt(r["watertight"] and r["edge_manifold"]), str(r["faces"]), fmt(r["cd"], 5),
+             fmt(r["cd_l2"] * 1e5), fmt(r["f1"]), fmt(r["anc"]), fmt(r["f1_sharp"]), fmt(r["f1_sharp_vox"]),
+             f"{fmt(r['precision_sharp_vox'])} / {fmt(r['recall_sharp_vox'])}", f"{r['selfint_frac'] * 100:.4f} %",
+             fmt(r["time_s"], 2)] for r in rows]
+    res = args.res[0] if isinstance(args.res, list) else args.res
+    md = [f"# Remeshing at res {res}: envelope vs true surface (paper Tab. 1 form)", "",
+          f"`python scripts/bench/remesh.py --meshes {' '.join(args.meshes)} --res {res} --methods "
+          f"{' '.join(methods)} --points {args.points} --repeats {args.repeats}` on {device_name} "
+          f"({args.threads} torch thread(s), a shared 2-core machine). Metrics: `topomesh.metrics` against the "
+          f"input, GT bbox to [-1, 1], {args.points} samples per surface, F1 at τ = {args.tau}; sharp F1 "
+          f"(τ = {args.tau_vox} voxel): `grid_sharp_f1` on edges ≥ 30°; self-int.: faces crossing another face "
+          "(`self_intersection_fraction`). Time: best of the runs, remesh + extraction.", "",
+          f"## All {len(set(r['mesh'] for r in rows))} shared meshes", "",
+          table(head, [line(m, "all") for m in methods]), "",
+          f"## The {len(closed)} closed (watertight) inputs: {', '.join(sorted(closed))}", "",
+          table(head, [line(m, "closed") for m in methods]), "",
+          "## Per mesh", "", table(per, body), ""]
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text("\n".join(md))
 
 
 def main(argv=None) -> None:
@@ -68,76 +254,89 @@ def main(argv=None) -> None:
     ap.add_argument("--res", type=int, nargs="+", default=None, help="default: 256 (cpu), 512 1024 (cuda)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--eps", type=float, default=DEFAULT_EPS)
-    ap.add_argument("--l2", action="store_true", help="also time the L2 ablation")
+    ap.add_argument("--methods", nargs="+", default=["envelope_linf", "true_linf", "mesh2sdf"],
+                    help=f"any of {', '.join(METHODS)}, or 'all'")
+    ap.add_argument("--l2", action="store_true", help="also run envelope_l2 and true_l2")
     ap.add_argument("--mesh2sdf-max-res", type=int, default=256, help="skip mesh2sdf above this resolution")
     ap.add_argument("--no-mesh2sdf", action="store_true")
-    ap.add_argument("--samples", type=int, default=50000, help="surface samples per mesh for CD / ANC")
+    ap.add_argument("--points", type=int, default=100_000, help="surface samples per mesh for the metrics")
+    ap.add_argument("--tau", type=float, default=MetricSettings().tau)
+    ap.add_argument("--tau-vox", type=float, default=0.5, help="grid-scale sharp F1 tolerance in voxels")
+    ap.add_argument("--repeats", type=int, default=1, help="runs of each of our methods (best time kept)")
+    ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
     ap.add_argument("--out", type=Path, default=REPO / "bench" / "results")
     ap.add_argument("--name", default=None, help="output file stem (default remesh_<device>)")
+    ap.add_argument("--table", type=Path, default=None, help="write the Markdown table here")
+    ap.add_argument("--dihedral", type=Path, default=None, help="write dihedral histograms of the sharp meshes here")
     args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
     if args.meshes == ["all"]:
         args.meshes = sorted(p.name for p in args.mesh_dir.iterdir() if p.suffix.lower() in {".stl", ".obj", ".ply"})
+    methods = list(METHODS) if args.methods == ["all"] else list(args.methods)
+    if args.l2:
+        methods += [m for m in ("envelope_l2", "true_l2") if m not in methods]
+    if args.no_mesh2sdf and "mesh2sdf" in methods:
+        methods.remove("mesh2sdf")
+    bad = [m for m in methods if m not in METHODS]
+    if bad:
+        ap.error(f"unknown methods {bad}; choose from {', '.join(METHODS)}")
     resolutions = args.res or ([512, 1024] if args.device.startswith("cuda") else [256])
-    dev_name = torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else platform.processor()
+    dev_name = torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else (
+        platform.processor() or platform.machine())
+    settings = MetricSettings(points=args.points, tau=args.tau)
 
     w0 = load_mesh(args.mesh_dir / args.meshes[0])
-    remesh(*w0, res=32, device=args.device)  # warm-up: load / compile the warp modules
-    remesh(*w0, res=32, device=args.device, distance="l2")
+    for m in methods:  # warm-up: load / compile the warp modules
+        if m != "mesh2sdf":
+            run_ours(*w0, 32, m, args.eps, args.device, 1)
 
-    rows = []
-    methods = ["linf"] + (["l2"] if args.l2 else [])
+    rows, angles, closed = [], {}, set()
     for name in tqdm(args.meshes, desc="meshes"):
         v, f = load_mesh(args.mesh_dir / name)
+        vt, ft = torch.as_tensor(v, dtype=torch.float64), torch.as_tensor(f, dtype=torch.long)
+        if trimesh.Trimesh(v, f).is_watertight:
+            closed.add(name)
+        if name in SHARP_MESHES:
+            angles[name] = {"input": length_weighted_angles(vt, ft)}
         for res in resolutions:
             for method in methods:
-                ov, of, dt, times = run_ours(v, f, res, method, args.eps, args.device)
-                fd = fidelity(v, f, ov, of, n=args.samples)
-                wt = trimesh.Trimesh(ov, of, process=False).is_watertight
-                rows.append(dict(mesh=name, method=f"topomesh_{method}", device=args.device, res=res, time_s=dt,
-                                 faces=len(of), watertight=wt, cd=fd.chamfer, accuracy=fd.accuracy, anc=fd.anc,
-                                 f1=fd.fscore,
-                                 sharp60=sharp_fraction(ov, of), **{f"t_{k}": times.get(k, 0.0) for k in
-                                                                   [*STAGES, "extract_mesh"]}))
-                tqdm.write(f"{name} res {res} {method}: {dt:.3f} s, CD {fd.chamfer:.3e}, ANC {fd.anc:.4f}")
-            if not args.no_mesh2sdf and res <= args.mesh2sdf_max_res:
-                mv, mf, dt = run_mesh2sdf(v, f, res, padding_voxels(KAPPA * args.eps))
-                fd = fidelity(v, f, mv, mf, n=args.samples)
-                wt = trimesh.Trimesh(mv, mf, process=False).is_watertight
-                rows.append(dict(mesh=name, method="mesh2sdf", device="cpu", res=res, time_s=dt, faces=len(mf),
-                                 watertight=wt, cd=fd.chamfer, accuracy=fd.accuracy, anc=fd.anc, f1=fd.fscore,
-                                 sharp60=sharp_fraction(mv, mf)))
-                tqdm.write(f"{name} res {res} mesh2sdf: {dt:.3f} s, CD {fd.chamfer:.3e}, ANC {fd.anc:.4f}")
+                if method == "mesh2sdf":
+                    if res > args.mesh2sdf_max_res:
+                        continue
+                    ov, of, dt, voxel = run_mesh2sdf(v, f, res, padding_voxels(KAPPA * args.eps))
+                    times, stats = {}, {}
+                else:
+                    ov, of, dt, times, voxel, stats = run_ours(v, f, res, method, args.eps, args.device, args.repeats)
+                row = {"res": res, "device": "cpu" if method == "mesh2sdf" else args.device,
+                       **measure(name, method, vt, ft, ov, of, dt, voxel, settings, args.tau_vox),
+                       **{f"t_{k}": times.get(k, 0.0) for k in STAGES},
+                       "flipped": stats.get("flipped", 0), "crossings_midpoint": stats.get("crossings_midpoint", 0)}
+                rows.append(row)
+                if name in SHARP_MESHES and res == resolutions[0]:
+                    angles[name][method] = length_weighted_angles(ov, of)
+                tqdm.write(f"{name} res {res} {method}: {dt:.2f} s, CD-L2 {row['cd_l2'] * 1e5:.3f}e-5, "
+                           f"sharp F1 {row['f1_sharp_vox']:.3f}, self-int {row['selfint_frac'] * 100:.4f} %, "
+                           f"watertight {row['watertight']}")
 
     args.out.mkdir(parents=True, exist_ok=True)
     stem = args.name or f"remesh_{args.device.replace(':', '')}"
     csv_path = args.out / f"{stem}.csv"
-    fields = sorted({k for r in rows for k in r}, key=lambda k: list(rows[0]).index(k) if k in rows[0] else 99)
     with csv_path.open("w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=fields)
+        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
         wr.writeheader()
         wr.writerows(rows)
-
-    summary = {"device": args.device, "device_name": dev_name, "eps": args.eps, "per_mesh": []}
-    print(f"\n{'mesh':<20s} {'res':>5s} {'ours s':>8s} {'m2s s':>8s} {'speedup':>8s} {'CD ours':>10s} {'CD m2s':>10s}"
-          f" {'ANC ours':>9s} {'ANC m2s':>8s}")
-    for name in args.meshes:
-        for res in resolutions:
-            ours = next(r for r in rows if r["mesh"] == name and r["res"] == res and r["method"] == "topomesh_linf")
-            m2s = next((r for r in rows if r["mesh"] == name and r["res"] == res and r["method"] == "mesh2sdf"), None)
-            entry = {"mesh": name, "res": res, "ours_s": ours["time_s"], "ours_cd": ours["cd"], "ours_anc": ours["anc"]}
-            if m2s:
-                entry.update(mesh2sdf_s=m2s["time_s"], mesh2sdf_cd=m2s["cd"], mesh2sdf_anc=m2s["anc"],
-                             speedup=m2s["time_s"] / ours["time_s"], cd_ratio=ours["cd"] / m2s["cd"])
-            summary["per_mesh"].append(entry)
-            print(f"{name:<20s} {res:>5d} {ours['time_s']:>8.3f} "
-                  + (f"{m2s['time_s']:>8.2f} {m2s['time_s'] / ours['time_s']:>7.1f}x {ours['cd']:>10.3e} "
-                     f"{m2s['cd']:>10.3e} {ours['anc']:>9.4f} {m2s['anc']:>8.4f}" if m2s else
-                     f"{'-':>8s} {'-':>8s} {ours['cd']:>10.3e} {'-':>10s} {ours['anc']:>9.4f}"))
-    sp = [e["speedup"] for e in summary["per_mesh"] if "speedup" in e]
-    if sp:
-        summary["geomean_speedup"] = float(np.exp(np.mean(np.log(sp))))
-        print(f"geometric-mean speedup over mesh2sdf: {summary['geomean_speedup']:.1f}x")
+    summary = {"device": args.device, "device_name": dev_name, "eps": args.eps, "res": resolutions,
+               "points": args.points, "tau": args.tau, "tau_vox": args.tau_vox, "closed_meshes": sorted(closed),
+               **summarize([r for r in rows if r["res"] == resolutions[0]], methods, closed)}
     (args.out / f"{stem}_summary.json").write_text(json.dumps(summary, indent=2))
+    print(json.dumps(summary["targets"], indent=2))
+    if args.table is not None:
+        write_table(args.table, [r for r in rows if r["res"] == resolutions[0]], summary, methods, closed, args,
+                    dev_name)
+        print(f"wrote {args.table}")
+    if args.dihedral is not None and angles:
+        dihedral_plot(args.dihedral, angles, resolutions[0])
+        print(f"wrote {args.dihedral}")
     print(f"wrote {csv_path}")
 
 

@@ -13,12 +13,13 @@ from topomesh.remesh.pipeline import remesh
 pytestmark = [pytest.mark.gpu, pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")]
 
 
-@pytest.mark.parametrize("name", ["fandisk.obj", "soup.stl", "bunny_scan.ply"])
+@pytest.mark.parametrize("surface", ["true", "envelope"])
+@pytest.mark.parametrize("name", ["fandisk.obj", "soup.stl", "bunny_scan.ply", "counter_84k.ply"])
 @pytest.mark.parametrize("distance", ["linf", "l2"])
-def test_cpu_and_cuda_agree(shared_meshes, name, distance):
+def test_cpu_and_cuda_agree(shared_meshes, name, distance, surface):
     v, f = load_mesh(shared_meshes / name)
-    a = remesh(v, f, res=64, distance=distance, device="cpu")
-    b = remesh(v, f, res=64, distance=distance, device="cuda")
+    a = remesh(v, f, res=64, distance=distance, device="cpu", surface=surface)
+    b = remesh(v, f, res=64, distance=distance, device="cuda", surface=surface)
     assert b.dmc.device.type == "cuda"
     check_closed(b)
     ka = point_keys(a.dmc.coords, 64)

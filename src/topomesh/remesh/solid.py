@@ -45,6 +45,25 @@ INNER_STEP = 1e-2  # grid units off a face's centre at which its outer side is t
 FACE_OUTER, FACE_INNER, FACE_WINDING = 0, 1, 2  # face classes of ``Solid.face_class``
 
 
+@wp.func
+def _part_side(mesh: wp.uint64, p: wp.vec3, reach: float, face_class: wp.array(dtype=wp.int32), start: int,
+               touch: float) -> int:
+    """1 if p is inside the component ``mesh`` (faces at ``start`` in face_class) or touches it, else 0."""
+    q = wp.mesh_query_point_no_sign(mesh, p, reach)
+    side = int(0)
+    if q.result:
+        cls = face_class[start + q.face]
+        d = p - wp.mesh_eval_position(mesh, q.face, q.u, q.v)
+        if cls == FACE_INNER or wp.length(d) < touch:
+            side = 1
+        elif cls == FACE_WINDING or wp.min(wp.min(q.u, q.v), 1.0 - q.u - q.v) < BARY_EDGE:
+            if wp.mesh_query_point_sign_winding_number(mesh, p, reach, 2.0, 0.5).sign < 0.0:
+                side = 1
+        elif wp.dot(d, wp.mesh_eval_face_normal(mesh, q.face)) < 0.0:
+            side = 1
+    return side
+
+
 @wp.kernel
 def inside_kernel(ids: wp.array(dtype=wp.uint64), lo: wp.array(dtype=wp.vec3), hi: wp.array(dtype=wp.vec3),
                   face_start: wp.array(dtype=wp.int32), face_class: wp.array(dtype=wp.int32),
@@ -52,26 +71,14 @@ def inside_kernel(ids: wp.array(dtype=wp.uint64), lo: wp.array(dtype=wp.vec3), h
                   out: wp.array(dtype=wp.uint8)):
     i = wp.tid()
     p = pts[i]
-    inside = wp.uint8(0)
+    inside = int(0)
     for k in range(ids.shape[0]):
-        if inside == wp.uint8(0):
+        if inside == 0:
             a = lo[k]
             b = hi[k]
             if p[0] >= a[0] and p[1] >= a[1] and p[2] >= a[2] and p[0] <= b[0] and p[1] <= b[1] and p[2] <= b[2]:
-                q = wp.mesh_query_point_no_sign(ids[k], p, reach[k])
-                if q.result:
-                    cls = face_class[face_start[k] + q.face]
-                    d = p - wp.mesh_eval_position(ids[k], q.face, q.u, q.v)
-                    w = 1.0 - q.u - q.v
-                    if cls == FACE_INNER or wp.length(d) < touch:
-                        inside = wp.uint8(1)
-                    elif cls == FACE_WINDING or wp.min(wp.min(q.u, q.v), w) < BARY_EDGE:
-                        qw = wp.mesh_query_point_sign_winding_number(ids[k], p, reach[k], 2.0, 0.5)
-                        if qw.sign < 0.0:
-                            inside = wp.uint8(1)
-                    elif wp.dot(d, wp.mesh_eval_face_normal(ids[k], q.face)) < 0.0:
-                        inside = wp.uint8(1)
-    out[i] = inside
+                inside = _part_side(ids[k], p, reach[k], face_class, face_start[k], touch)
+    out[i] = wp.uint8(inside)
 
 
 @wp.kernel
