@@ -1,0 +1,95 @@
+"""python train.py experiment=generator_smoke end to end on CPU: both losses fall, the test samples,
+decodes (every sample watertight) and scores each class, the run exports a loadable generator, its
+checkpoint exports to the same weights; the generator configs compose and bad ones fail clearly."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+import torch
+
+from tests.lit.cfg import QUIET, compose_cfg
+from topomesh.cli.common import ConfigError, check_config
+from topomesh.cli.export_generator import main as export_main
+from topomesh.cli.train import run_train
+from topomesh.generation.latent_cache import vae_digest
+from topomesh.generation.weights import checkpoint_generator, load_generator
+from topomesh.pretrained import load_autoencoder
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory, cache_dir):
+    tmp = tmp_path_factory.mktemp("gen_smoke")
+    cfg = compose_cfg("train", tmp, ["experiment=generator_smoke", *QUIET, "data.progress=false"], cache=cache_dir)
+    metrics = run_train(cfg)
+    return tmp / "run", metrics
+
+
+def test_the_smoke_experiment_trains_and_tests(smoke_run):
+    run, metrics = smoke_run
+    rows = [r for r in csv.DictReader(open(run / "csv" / "metrics.csv")) if r.get("train/loss/structure")]
+    first = [float(r["train/loss/structure"]) + float(r["train/loss/latent"]) for r in rows[:5]]
+    last = [float(r["train/loss/structure"]) + float(r["train/loss/latent"]) for r in rows[-5:]]
+    assert len(rows) == 30 and sum(last) < sum(first)
+    assert metrics["test/watertight"] == 1.0  # closing makes every decoded sample watertight
+    assert 0.0 <= metrics["test/1nna"] <= 1.0 and 0.0 < metrics["test/cov"] <= 1.0
+    assert metrics["test/num_refs"] == 2 and "val/loss" in metrics
+    report = (run / "test" / "generation" / "report.md").read_text()
+    assert "| box |" in report and "| tube |" in report and "Baseline" in report
+    assert (run / "test" / "generation" / "box.png").is_file()
+    assert len(list((run / "test" / "generation" / "samples" / "tube").glob("*.obj"))) == 2
+    saved = json.loads((run / "test" / "generation" / "metrics.json").read_text())
+    assert saved["mean"]["1nna"] == pytest.approx(metrics["test/1nna"])
+
+
+def test_the_run_exports_the_generator_it_trained(smoke_run, tmp_path):
+    run, _ = smoke_run
+    gen, info = load_generator(run / "generator.pt")
+    assert info.classes == ["box", "tube"] and info.res == 32 and info.latent_res == 8
+    assert info.vae_sha256 == vae_digest(load_autoencoder()[0])
+    assert "box, tube" in (run / "GENERATOR_CARD.md").read_text()
+    # the last checkpoint (loaded with weights_only) holds the same generator
+    torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)
+    from_ckpt, config, meta = checkpoint_generator(run / "checkpoints" / "last.ckpt")
+    assert meta["global_step"] == 30 and config["vae"]["state_sha256"] == info.vae_sha256
+    for k, v in gen.state_dict().items():
+        assert torch.equal(v, from_ckpt.state_dict()[k]), k
+    # and the export command writes it again, in float16 with a status, with a card
+    out = tmp_path / "g16.pt"
+    assert export_main([str(run), str(out), "--fp16", "--status", "a test export",
+                        "--evaluation", str(run / "test" / "generation" / "metrics.json")]) == 0
+    g16, i16 = load_generator(out)
+    assert i16.dtype == "float16" and i16.provenance["status"] == "a test export"
+    card = (tmp_path / "MODEL_CARD.md").read_text()
+    assert "a test export" in card and "| box |" in card
+    a = gen.sample(2, "box", steps=2, seed=3)
+    b = g16.sample(2, "box", steps=2, seed=3)
+    assert all(torch.allclose(x.feats, y.feats, atol=0.05) for x, y in zip(a, b, strict=True)
+               if torch.equal(x.coords, y.coords))
+    assert export_main([str(tmp_path / "nothing"), str(out)]) == 2
+
+
+def test_generator_experiments_compose_and_check(tmp_path):
+    for exp in ("generator_smoke", "generator_procedural"):
+        cfg = compose_cfg("train", tmp_path, [f"experiment={exp}"])
+        check_config(cfg)
+        assert cfg.trainer.accelerator == "cpu" and "encoder" not in cfg.model
+        assert cfg.data.meshes.res in (32, 64)
+    cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", "generator=base"])
+    assert cfg.model.dit.channels == 256
+
+
+@pytest.mark.parametrize(("override", "message"), [
+    ("callbacks.teacher_forcing={_target_:topomesh.callbacks.TeacherForcing}",
+     r"callbacks\.teacher_forcing drives the Topo-VAE's curriculum"),
+    ("data=procedural", r"trains on latents: choose data=latents"),
+    ("data.vae=/no/such/vae.pt", r"data\.vae: VAE weights file not found"),
+    ("data.meshes.res=48", r"data\.meshes\.res must be a power of two"),
+    ("eval_resolutions=[32]", r"eval_resolutions is for the Topo-VAE"),
+])
+def test_bad_generator_configs_fail_with_the_fix(tmp_path, override, message):
+    cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", override])
+    with pytest.raises(ConfigError, match=message):
+        check_config(cfg)

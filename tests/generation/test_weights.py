@@ -1,0 +1,120 @@
+"""The generator weights file: round trips (fp32 exact, fp16 close), refusal of corrupt, foreign and
+unsafe files, the VAE check; the shipped generator loads and samples watertight shapes on the CPU."""
+
+from __future__ import annotations
+
+import io
+
+import pytest
+import torch
+
+from tests.helpers import assert_valid_mesh
+from tests.pretrained.unsafe import RAN, Payload
+from topomesh.generation.decode import decode_latents
+from topomesh.generation.generator import LatentGenerator
+from topomesh.generation.latent_cache import vae_digest
+from topomesh.generation.sparse_dit import SparseLatentDiT
+from topomesh.generation.structure import StructureFlow
+from topomesh.generation.weights import (
+    DEFAULT_GENERATOR,
+    check_vae,
+    load_generator,
+    read_generator,
+    save_generator,
+)
+from topomesh.pretrained import DEFAULT_WEIGHTS, WeightsError, load_autoencoder
+
+VAE_ID = {"state_sha256": "ab" * 32, "file": "vae.pt"}
+
+
+def small_generator() -> LatentGenerator:
+    torch.manual_seed(0)
+    gen = LatentGenerator(StructureFlow(2, 16, 1, 2, 2, 2.0, 2), SparseLatentDiT(2, 8, 16, 1, 2, 64, 2.0, 2),
+                          ["a", "b"], [0.1] * 8, [1.5] * 8, 4, 16)
+    with torch.no_grad():
+        for p in gen.parameters():
+            p.normal_(0, 0.1)
+    return gen
+
+
+def test_round_trip_fp32_is_exact_and_fp16_is_close(tmp_path):
+    gen = small_generator()
+    save_generator(tmp_path / "g.pt", gen, VAE_ID, {"note": "x"})
+    again, info = load_generator(tmp_path / "g.pt")
+    assert info.classes == ["a", "b"] and info.vae_sha256 == VAE_ID["state_sha256"] and info.dtype == "float32"
+    assert info.provenance == {"note": "x"} and info.res == 16 and info.latent_res == 4
+    for k, v in gen.state_dict().items():
+        assert torch.equal(v, again.state_dict()[k]), k
+    save_generator(tmp_path / "h.pt", gen, VAE_ID, fp16=True)
+    half, hinfo = load_generator(tmp_path / "h.pt")
+    assert hinfo.dtype == "float16"
+    for k, v in gen.state_dict().items():
+        assert torch.allclose(v, half.state_dict()[k], atol=1e-3, rtol=1e-3), k
+    assert (tmp_path / "h.pt").stat().st_size < (tmp_path / "g.pt").stat().st_size
+
+
+def test_bad_files_are_refused(tmp_path):
+    gen = small_generator()
+    save_generator(tmp_path / "g.pt", gen, VAE_ID)
+    obj = torch.load(tmp_path / "g.pt", weights_only=True)
+    obj["state_dict"]["latent_mean"] = obj["state_dict"]["latent_mean"] + 1
+    torch.save(obj, tmp_path / "corrupt.pt")
+    with pytest.raises(WeightsError, match="do not match their checksum"):
+        read_generator(tmp_path / "corrupt.pt")
+    with pytest.raises(WeightsError, match="a Topo-VAE weights file, not a generator"):
+        load_generator(DEFAULT_WEIGHTS)
+    with pytest.raises(WeightsError, match="weights file not found"):
+        load_generator(tmp_path / "missing.pt")
+    buf = io.BytesIO()
+    torch.save({"format": "topomesh.generation.weights", "payload": Payload()}, buf)
+    (tmp_path / "unsafe.pt").write_bytes(buf.getvalue())
+    with pytest.raises(WeightsError, match="refused"):
+        load_generator(tmp_path / "unsafe.pt")
+    assert not RAN
+    torch.save({"pytorch-lightning_version": "2.0", "state_dict": {}}, tmp_path / "run.ckpt")
+    with pytest.raises(WeightsError, match="export it first"):
+        load_generator(tmp_path / "run.ckpt")
+    obj = torch.load(tmp_path / "g.pt", weights_only=True)
+    obj["state_dict"].pop("latent_std")
+    from topomesh.pretrained.weights import state_digest
+
+    obj["state_sha256"] = state_digest(obj["state_dict"])
+    torch.save(obj, tmp_path / "short.pt")
+    with pytest.raises(WeightsError, match="do not fit the generator"):
+        load_generator(tmp_path / "short.pt")
+
+
+def test_another_vae_is_refused(tmp_path):
+    save_generator(tmp_path / "g.pt", small_generator(), VAE_ID)
+    _, info = load_generator(tmp_path / "g.pt")
+    check_vae(info, VAE_ID["state_sha256"], "vae.pt")
+    with pytest.raises(ValueError, match=r"trained on the latents of VAE abababababab \(vae\.pt\)"):
+        check_vae(info, "cd" * 32, "other.pt")
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    if not DEFAULT_GENERATOR.is_file():
+        pytest.fail(f"the shipped generator {DEFAULT_GENERATOR} is missing")
+    gen, info = load_generator()
+    vae, _ = load_autoencoder()
+    sha = vae_digest(vae)
+    if sha != info.vae_sha256:
+        pytest.fail(f"the shipped generator was trained on VAE {info.vae_sha256[:12]}, the shipped VAE is "
+                    f"{sha[:12]}: retrain it (python train.py experiment=generator_procedural, then "
+                    f"python -m topomesh.cli.export_generator <run> {DEFAULT_GENERATOR})")
+    return gen, info, vae
+
+
+def test_the_shipped_generator_samples_watertight_shapes_on_the_cpu(shipped):
+    gen, info, vae = shipped
+    assert DEFAULT_GENERATOR.stat().st_size <= 20_000_000
+    assert (DEFAULT_GENERATOR.parent / "MODEL_CARD.md").is_file()
+    assert info.classes and next(gen.parameters()).device.type == "cpu"
+    latents = gen.sample(2, info.classes[0], steps=10, cfg=3.0, seed=0)
+    assert all(0 < z.num_voxels and int(z.coords.max()) < info.latent_res for z in latents)
+    meshes = decode_latents(vae, latents)
+    for m in meshes:
+        assert not m.is_empty
+        assert_valid_mesh(m.verts, m.faces, watertight=True)
+        assert float(m.verts.abs().max()) <= 1.0 + 1e-6
