@@ -93,3 +93,17 @@ def test_bad_generator_configs_fail_with_the_fix(tmp_path, override, message):
     cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", override])
     with pytest.raises(ConfigError, match=message):
         check_config(cfg)
+
+
+def test_a_resumed_run_trains_exactly_as_an_uninterrupted_one(tmp_path, cache_dir):
+    common = ["experiment=generator_smoke", *QUIET, "data.progress=false", "test=false",
+              "callbacks.model_checkpoint.every_n_train_steps=6", "trainer.check_val_every_n_epoch=100"]
+    run_train(compose_cfg("train", tmp_path / "a", [*common, "trainer.max_steps=12"], cache=cache_dir))
+    run_train(compose_cfg("train", tmp_path / "b", [*common, "trainer.max_steps=6"], cache=cache_dir))
+    ckpt = tmp_path / "b" / "run" / "checkpoints" / "last.ckpt"
+    run_train(compose_cfg("train", tmp_path / "b", [*common, "trainer.max_steps=12", f"ckpt_path={ckpt}"],
+                          cache=cache_dir))
+    a, _ = load_generator(tmp_path / "a" / "run" / "generator.pt")
+    b, _ = load_generator(tmp_path / "b" / "run" / "generator.pt")
+    for k, v in a.state_dict().items():
+        assert torch.equal(v, b.state_dict()[k]), k
