@@ -6,4 +6,4 @@ distance: linf
 eps: 0.75
 device: cpu
 crossing_iters: 4
-surface: envelope  # "true": on the input where it is closed (docs/remesh.md); "envelope": eps outside it
+surface: "true"  # on the input where it is closed and thick (docs/remesh.md); "envelope": eps outside it

@@ -65,7 +65,7 @@ def test_cube_envelope_volume(distance):
     volume (L + 2e)^3 - (8 - 4 pi / 3) e^3 - 3 (4 - pi) L e^2."""
     v, f = box_mesh()
     eps = 1.0
-    r = remesh(v, f, res=RES, distance=distance, eps=eps)
+    r = remesh(v, f, res=RES, distance=distance, eps=eps, surface="envelope")
     wv, wf = check_closed(r)
     from topomesh.geometry.mesh_ops import signed_volume
 
@@ -81,11 +81,13 @@ def test_cube_envelope_volume(distance):
         assert float((wv - corner).norm(dim=1).min()) < 0.05 * r.dmc.voxel_size
 
 
-def test_output_maps_back_to_input_coordinates():
+@pytest.mark.parametrize("surface", ["envelope", "true"])
+def test_output_maps_back_to_input_coordinates(surface):
+    """The envelope is eps outside the box; the true surface is on it."""
     v, f = box_mesh((10.0, 20.0, 30.0), (12.0, 21.0, 35.0))
-    r = remesh(v, f, res=RES, eps=0.75)
+    r = remesh(v, f, res=RES, eps=0.75, surface=surface)
     wv, _ = check_closed(r)
-    e = 0.75 * r.dmc.voxel_size
+    e = 0.75 * r.dmc.voxel_size if surface == "envelope" else 0.0
     np.testing.assert_allclose(wv.min(0).values.numpy(), np.array([10, 20, 30]) - e, atol=0.05 * r.dmc.voxel_size)
     np.testing.assert_allclose(wv.max(0).values.numpy(), np.array([12, 21, 35]) + e, atol=0.05 * r.dmc.voxel_size)
 

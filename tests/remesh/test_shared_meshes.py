@@ -51,11 +51,13 @@ def test_true_surface_puts_the_cad_parts_edges_where_the_input_has_them(shared_m
     assert out["true"][1] < 0.4 * out["envelope"][1], out
 
 
-def test_overlapping_components_merge(shared_meshes):
+@pytest.mark.parametrize(("surface", "res"), [("envelope", 48), ("true", 96)])
+def test_overlapping_components_merge(shared_meshes, surface, res):
     """counter_84k: 6 overlapping closed components; the output is their union's outer surface,
-    with no shells left inside."""
+    with no shells left inside. (Its 5 pins are 12 units across, 1.5 voxels at res 48: there the true
+    surface cuts their tips, which stick out by 0.7 voxel, off the plate.)"""
     v, f = load_mesh(shared_meshes / "counter_84k.ply")
-    wv, wf = check_closed(remesh(v, f, res=48))
+    wv, wf = check_closed(remesh(v, f, res=res, surface=surface))
     assert num_components(wv, wf) <= 2
 
 

@@ -1,4 +1,5 @@
-"""Sharp features: the L∞ envelope keeps the ~90° edges that the L2 envelope rounds."""
+"""Sharp features: the L∞ envelope keeps the ~90° edges that the L2 envelope rounds (the true surface keeps
+them with either distance: tests/remesh/test_true_surface.py)."""
 
 from __future__ import annotations
 
@@ -22,7 +23,7 @@ def test_rotated_cube_keeps_its_edges_only_with_linf():
     v = m.vertices @ Rotation.from_euler("xyz", [20, 35, 10], degrees=True).as_matrix().T
     a = {}
     for distance in ("linf", "l2"):
-        wv, wf = check_closed(remesh(v, m.faces, res=32, distance=distance))
+        wv, wf = check_closed(remesh(v, m.faces, res=32, distance=distance, surface="envelope"))
         a[distance] = dihedral_angles(wv.numpy(), wf.numpy())
     # L∞: the 12 cube edges appear as chains of ~90° mesh edges; L2: rounded, none near 90°
     assert np.sum((a["linf"] >= 80) & (a["linf"] <= 100)) > 100
@@ -35,7 +36,7 @@ def test_linf_keeps_sharp_edges_that_l2_rounds(shared_meshes, name):
     v, f = load_mesh(shared_meshes / name)
     out = {}
     for distance in ("linf", "l2"):
-        wv, wf = check_closed(remesh(v, f, res=64, distance=distance))
+        wv, wf = check_closed(remesh(v, f, res=64, distance=distance, surface="envelope"))
         out[distance] = (wv.numpy(), wf.numpy())
     # concave edges stay sharp under both distances, so the gap comes from the convex ones
     s_inf, s_l2 = (sharp_fraction(*out[d], min_angle=60.0) for d in ("linf", "l2"))

@@ -135,6 +135,9 @@ def test_surface_setting():
     with pytest.raises(ValueError, match="surface"):
         Remesher(surface="offset")
     with pytest.raises(ValueError, match="surface"):
+        Remesher(surface=False)
+    assert Remesher(surface=True).surface == "true"  # an unquoted YAML / Hydra ``true``
+    with pytest.raises(ValueError, match="surface"):
         remesh(*box_mesh(), res=16, surface="")
     for name in ("linf", "l2"):
         conf = yaml.safe_load((REPO / "conf" / "remesher" / f"{name}.yaml").read_text())

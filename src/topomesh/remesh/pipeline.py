@@ -47,7 +47,7 @@ from topomesh.remesh.solid import build_solid
 from topomesh.remesh.true_surface import true_occupancy
 from topomesh.utils.warp_setup import init_warp
 
-DEFAULT_SURFACE = "envelope"
+DEFAULT_SURFACE = "true"  # the envelope is kept wherever the input is open or thin (remesh.true_surface)
 DEFAULT_EPS = 0.75  # voxels: > 0.5 so that no sheet slips between lattice corners; small for fidelity
 MIN_RES, MAX_RES = 8, 2048
 _CORNER_OFFSETS = ((0, 0, 0), (1, 0, 0), (0, 1, 0), (1, 1, 0), (0, 0, 1), (1, 0, 1), (0, 1, 1), (1, 1, 1))
@@ -71,9 +71,18 @@ class RemeshResult:
 SURFACES = ("true", "envelope")
 
 
-def check_params(res, distance: str, eps: float, crossing_iters: int = 4, surface: str = "envelope") -> None:
-    if surface not in SURFACES:
+def surface_name(surface) -> str:
+    """``surface`` as one of ``SURFACES``; YAML and Hydra read an unquoted ``true`` as the boolean, which
+    means "true" here. ValueError for anything else."""
+    if surface is True:
+        return "true"
+    if not isinstance(surface, str) or surface not in SURFACES:
         raise ValueError(f"surface must be one of {list(SURFACES)}, got {surface!r}")
+    return surface
+
+
+def check_params(res, distance: str, eps: float, crossing_iters: int = 4, surface: str = DEFAULT_SURFACE) -> None:
+    surface_name(surface)
     if not isinstance(crossing_iters, int) or crossing_iters < 1:
         raise ValueError(f"crossing_iters must be an integer >= 1, got {crossing_iters!r}")
     if not isinstance(res, int) or isinstance(res, bool) or not MIN_RES <= res <= MAX_RES:
@@ -131,6 +140,7 @@ def remesh(verts, faces, res: int = 256, distance: str = "linf", eps: float = DE
         MeshInputError (a ValueError) for unusable input; ValueError for bad parameters.
     """
     check_params(res, distance, eps, crossing_iters, surface)
+    surface = surface_name(surface)
     tdev = torch.device(device)
     if tdev.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"device {device!r} requested but CUDA is not available")
@@ -246,6 +256,7 @@ class Remesher:
 
     def __post_init__(self):
         check_params(self.res, self.distance, self.eps, self.crossing_iters, self.surface)
+        object.__setattr__(self, "surface", surface_name(self.surface))  # frozen: normalise a YAML boolean
 
     def __call__(self, verts, faces, verbose: bool = False) -> RemeshResult:
         return remesh(verts, faces, res=self.res, distance=self.distance, eps=self.eps, device=self.device,
