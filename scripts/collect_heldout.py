@@ -42,7 +42,9 @@ def mean(rows: list[dict], key: str) -> float:
 
 
 def group_of(mesh: str) -> str:
-    return mesh.split("__", 1)[0] if "__" in mesh else "other"
+    """The corpus source of a row (``cad__0012_x`` -> ``cad``); a row without one comes from an
+    evaluation of the shared folder itself (``data=mesh_folder``) and counts as shared."""
+    return mesh.split("__", 1)[0] if "__" in mesh else "shared"
 
 
 def fmt(x: float, scale: float = 1.0) -> str:
@@ -177,7 +179,7 @@ def main(argv=None) -> int:
     if shared:
         lines += [f"## Shared meshes, per mesh ({top}³)", "",
                   table(["mesh", "CD", "CD-L2 x1e5", "F1", "F1-Sharp", "ANC"],
-                        [[r["mesh"].split("__", 1)[1], *metric_cells([r])] for r in shared]), ""]
+                        [[r["mesh"].split("__", 1)[-1], *metric_cells([r])] for r in shared]), ""]
     if a.curves:
         pts = curve_points(a.curves, a.batch)
         plot_curve(a.out / "learning_curve.png", pts, a.batch)
@@ -185,7 +187,7 @@ def main(argv=None) -> int:
                   "", "![learning curve](learning_curve.png)", ""]
     for res in ress:
         folder = a.eval / f"heldout_{res}" / "test"
-        stems = sorted(p.stem for p in (folder / "gt").glob("shared__*.obj"))
+        stems = sorted(p.stem for p in (folder / "gt").glob("*.obj") if group_of(p.stem) == "shared")
         if stems:
             render_grid(folder, a.out / f"renders_{res}.png", stems)
             lines += [f"## Shared meshes at {res}³: GT | reconstruction", "",
