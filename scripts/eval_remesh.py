@@ -3,7 +3,9 @@
     python scripts/eval_remesh.py MESH_DIR --out docs/eval_remesh --res 128 [--methods linf l2 mesh2sdf]
 
 Methods: ``linf`` and ``l2`` are Topo-Remesh (topomesh.remesh.pipeline.remesh) with the L-infinity
-(sharp) and L2 (rounded) envelopes; ``mesh2sdf`` is ``mesh2sdf.compute(v, f, size=res, fix=True,
+(sharp) and L2 (rounded) envelopes, as in the paper (``surface="envelope"``); ``linf_true`` and
+``l2_true`` its true-surface output (``surface="true"``, the remesher's default; docs/remesh.md);
+``mesh2sdf`` is ``mesh2sdf.compute(v, f, size=res, fix=True,
 level=2/res, return_mesh=True)`` on the mesh scaled into [-0.9, 0.9]^3 (its documented recipe; pip
 install mesh2sdf). All run on the CPU here; the time is wall clock per mesh (remesh + extraction to a
 triangle mesh), after one warm-up remesh so that warp's kernel compilation is not counted.
@@ -34,15 +36,16 @@ from topomesh.remesh.io import MESH_SUFFIXES
 from topomesh.render import png_bytes
 from topomesh.report import bar_chart, dihedral_histograms, fmt, load_mesh, markdown_table, nanmean, render_pair
 
-METHODS = ("linf", "l2", "mesh2sdf")
-DEVICE = {"linf": "CPU (warp)", "l2": "CPU (warp)", "mesh2sdf": "CPU"}
+METHODS = ("linf", "l2", "linf_true", "l2_true", "mesh2sdf")
+DEVICE = {"linf": "CPU (warp)", "l2": "CPU (warp)", "linf_true": "CPU (warp)", "l2_true": "CPU (warp)",
+          "mesh2sdf": "CPU"}
 
 
-def remesh_topomesh(v: torch.Tensor, f: torch.Tensor, res: int, distance: str):
+def remesh_topomesh(v: torch.Tensor, f: torch.Tensor, res: int, distance: str, surface: str = "envelope"):
     """(verts, faces, .dmc bytes or None) of Topo-Remesh, in the input's coordinates."""
     from topomesh.remesh.pipeline import remesh
 
-    r = remesh(v, f, res=res, distance=distance, device="cpu")
+    r = remesh(v, f, res=res, distance=distance, device="cpu", surface=surface)
     m = r.dmc.to_mesh(world=True)
     try:
         from topomesh.codec.dmc_file import encode
@@ -97,6 +100,8 @@ def run(mesh_dir: Path, out: Path, res: int, methods: list[str], settings: Metri
     (out / "renders").mkdir(exist_ok=True)
     fns = {"linf": lambda v, f: remesh_topomesh(v, f, res, "linf"),
            "l2": lambda v, f: remesh_topomesh(v, f, res, "l2"),
+           "linf_true": lambda v, f: remesh_topomesh(v, f, res, "linf", "true"),
+           "l2_true": lambda v, f: remesh_topomesh(v, f, res, "l2", "true"),
            "mesh2sdf": lambda v, f: remesh_mesh2sdf(v, f, res)}
     # warm-up: compile warp kernels once, outside the timings
     import trimesh
@@ -220,7 +225,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("mesh_dir", type=Path)
     ap.add_argument("--out", type=Path, required=True)
     ap.add_argument("--res", type=int, default=128)
-    ap.add_argument("--methods", nargs="+", default=list(METHODS), choices=METHODS)
+    ap.add_argument("--methods", nargs="+", default=["linf", "l2", "mesh2sdf"], choices=METHODS)
     ap.add_argument("--points", type=int, default=MetricSettings().points)
     ap.add_argument("--tau", type=float, default=MetricSettings().tau)
     ap.add_argument("--render-size", type=int, default=192)

@@ -78,7 +78,8 @@ def main(argv=None) -> None:
         v, f = load_mesh(args.mesh_dir / args.meshes[0])
         views = {"input": (v, f)}
         for distance in ("linf", "l2"):
-            mesh = remesh(v, f, res=args.render_res, distance=distance, device=args.device).dmc.to_mesh(world=True)
+            mesh = remesh(v, f, res=args.render_res, distance=distance, device=args.device,
+                          surface="envelope").dmc.to_mesh(world=True)
             views[distance] = (mesh.verts.double().cpu().numpy(), mesh.faces.cpu().numpy())
         render(args.render, views, f"{args.meshes[0]}: Topo-Remesh at res {args.render_res}")
 
@@ -88,7 +89,8 @@ def main(argv=None) -> None:
         v, f = load_mesh(args.mesh_dir / name)
         curves = {"input": (v, f)}
         for distance in ("linf", "l2"):
-            mesh = remesh(v, f, res=args.res, distance=distance, device=args.device).dmc.to_mesh(world=True)
+            mesh = remesh(v, f, res=args.res, distance=distance, device=args.device,
+                          surface="envelope").dmc.to_mesh(world=True)
             curves[distance] = (mesh.verts.double().cpu().numpy(), mesh.faces.cpu().numpy())
         for label, (cv, cf) in curves.items():
             ang, length = edge_angles(cv, cf)
