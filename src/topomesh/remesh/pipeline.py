@@ -3,8 +3,9 @@
 Stages (each a pure function of its inputs; heavy ones are warp kernels on the caller's device):
 
 1. prepare     check, weld duplicate vertices, drop degenerate faces, build edge/vertex -> face
-               tables (``prepare``).
-2. normalise   fit the mesh into ``[pad, res - pad]^3`` grid units (``normalize``).
+               tables, mark the closed components (``clean``).
+2. normalise   fit the mesh into ``[pad, res - pad]^3`` grid units (``normalize``; off the lattice
+               by a fraction of a voxel for the true surface).
 3. bvh         warp BVH of the mesh (``distance.build_field``).
 4. voxelise    corners of every voxel a triangle overlaps, exact SAT (``voxelize``).
 5. band        those corners dilated to every corner that can lie in the envelope; their list.
@@ -12,10 +13,14 @@ Stages (each a pure function of its inputs; heavy ones are warp kernels on the c
 7. flood fill  corners reachable from the lattice boundary through non-blocked corners are
                outside; everything else is inside (the envelope, and whatever it encloses: internal
                parts and the insides of soups and open shells) (``bitgrid.flood_fill``).
-8. cells       surface voxels: the voxels around blocked corners whose corners disagree.
-9. crossings   D = eps on each sign-changing edge by regula falsi, with normals (``dual``).
-10. qef        one vertex per DMC group, QEF-placed and clamped into its cell (``dual``).
-11. split      the diagonal of each quad whose midpoint fits the level set better (``dual``).
+8. true surface  (``surface="true"``, the default, and an input with a closed part) blocked corners
+               outside the closed part, where it is thick and the gap is wide, move outside, regrown
+               from the flood fill's outside (``solid``, ``true_surface``).
+9. cells       surface voxels: the voxels around blocked corners whose corners disagree.
+10. crossings  D = eps on each sign-changing edge by regula falsi, with normals; on the input's
+               surface (ray hits) for edges from a corner inside it (``dual``).
+11. qef        one vertex per DMC group, QEF-placed and clamped (true surface: slid) into its cell.
+12. split      the diagonal of each quad whose midpoint fits the level set better (``dual``).
 
 The result is a ``DMCGrid`` (coords, corner occupancy, vertex table, split bits and the world
 transform back to the input's coordinates); ``result.dmc.to_mesh(world=True)`` gives the mesh.
@@ -23,8 +28,8 @@ The occupancy is closed by construction (only one outside region, grid boundary 
 DMC core turns a closed occupancy into a watertight, edge-manifold, outward-oriented mesh with no
 internal shells.
 
-Memory: two or three bit-packed corner sets of ``(res + 1)^3`` bits (139 MB each at 1024) and
-per-band-corner arrays; no dense float grid.
+Memory: two or three bit-packed corner sets of ``(res + 1)^3`` bits (139 MB each at 1024; up to
+five at a time in the true-surface stage) and per-band-corner arrays; no dense float grid.
 """
 
 from __future__ import annotations
@@ -238,7 +243,8 @@ def _remesh(verts, faces, res: int, distance: str, eps: float, dev: str, verbose
              "flood_rounds": rounds, "surface_voxels": int(coords.shape[0]), "dual_verts": topo.num_verts,
              "quads": int(topo.quads.shape[0]), **true_stats}
     if solid is not None:
-        stats.update(crossings_on_input=int((level == 0).sum()), crossings_envelope=int((level == eps).sum()),
+        stats.update(solid_faces=solid.num_faces, crossings_on_input=int((level == 0).sum()),
+                     crossings_envelope=int((level == eps).sum()),
                      crossings_midpoint=int(((level > 0) & (level < eps)).sum()))
     return RemeshResult(dmc=dmc, timings=times, stats=stats)
 
