@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tests.remesh.conftest import check_closed
+from tests.helpers import check_closed
 from topomesh.geometry.grid import point_keys
 from topomesh.remesh.io import load_mesh
 from topomesh.remesh.pipeline import remesh

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import trimesh
 
-from tests.remesh.conftest import box_mesh
+from tests.helpers import box_mesh
 from topomesh.cli.remesh import main
 from topomesh.remesh.io import MeshInputError, load_mesh
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import torch
 
-from tests.remesh.conftest import box_mesh, check_closed, num_components
+from tests.helpers import box_mesh, check_closed, num_components
 from topomesh.geometry.mesh_ops import face_areas
 from topomesh.remesh.errors import MeshInputError
 from topomesh.remesh.pipeline import Remesher, remesh

@@ -5,8 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tests.helpers import meshes_dir
-from tests.remesh.conftest import check_closed, num_components
+from tests.helpers import check_closed, meshes_dir, num_components
 from topomesh.metrics import grid_sharp_f1
 from topomesh.metrics.fidelity import fidelity
 from topomesh.remesh.io import load_mesh

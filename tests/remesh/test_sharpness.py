@@ -8,7 +8,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from tests.remesh.conftest import check_closed
+from tests.helpers import check_closed
 from topomesh.metrics.fidelity import dihedral_angles, sharp_fraction
 from topomesh.remesh.io import load_mesh
 from topomesh.remesh.pipeline import remesh

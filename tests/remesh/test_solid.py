@@ -11,7 +11,7 @@ import torch
 import trimesh
 import yaml
 
-from tests.remesh.conftest import box_mesh
+from tests.helpers import box_mesh
 from topomesh.remesh.clean import clean_mesh, vertex_components
 from topomesh.remesh.pipeline import DEFAULT_SURFACE, SURFACES, Remesher, remesh
 from topomesh.remesh.solid import build_solid

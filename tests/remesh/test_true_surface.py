@@ -9,7 +9,7 @@ import torch
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from tests.remesh.conftest import box_mesh, check_closed, num_components
+from tests.helpers import box_mesh, check_closed, num_components
 from topomesh.geometry.mesh_ops import signed_volume
 from topomesh.metrics import grid_sharp_f1
 from topomesh.remesh.pipeline import remesh
