@@ -1,8 +1,9 @@
 # @package _global_
 # The shipped CPU demo generator (src/topomesh/generation/weights/generator.pt): 4 procedural families
-# (40 shapes each; hash splits 75 / 5 / 20 %) at res 64 encoded by the shipped Topo-VAE (16^3 latents),
-# the small two-stage generator, 3,000 steps on one CPU core; the test samples every family against
-# its held-out shapes. The lead's GPU run on the full corpus is experiment=generator_corpus.
+# (40 shapes each; hash splits 75 / 5 / 20 %) at res 32 (the resolution the shipped CPU Topo-VAE was
+# trained at; 8^3 latents) encoded by the shipped Topo-VAE, the small two-stage generator, 6,000 steps
+# on one CPU core; the test samples every family against its held-out shapes. The lead's GPU run on
+# the full corpus is experiment=generator_corpus.
 #   python train.py experiment=generator_procedural
 defaults:
   - /generator: small
@@ -21,10 +22,10 @@ torch_threads: 1
 optimized_metric: val/loss
 
 data:
-  batch_size: 8
+  batch_size: 16
   eval_batch_size: 16
   meshes:
-    res: 64
+    res: 32
     source:
       val_fraction: 0.05
       test_fraction: 0.2
@@ -46,8 +47,8 @@ model:
     eta_min: 1.0e-5
 
 trainer:
-  max_steps: 3000
-  check_val_every_n_epoch: 10
+  max_steps: 6000
+  check_val_every_n_epoch: 20
   log_every_n_steps: 20
   gradient_clip_val: 1.0
 

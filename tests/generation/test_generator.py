@@ -21,11 +21,11 @@ from topomesh.models.sparse.tensor import SparseVoxelTensor, validate_voxel_coor
 CLASSES = ["shell", "plane"]
 
 
-def tiny(latent_res: int = 8, channels: int = 4, width: int = 32) -> LatentGenerator:
+def tiny(latent_res: int = 8, channels: int = 4, width: int = 32, conv_blocks: int = 0) -> LatentGenerator:
     torch.manual_seed(0)
     return LatentGenerator(StructureFlow(2, width, 2, 2, 2, 2.0, 4),
-                           SparseLatentDiT(2, channels, width, 2, 2, 64, 2.0, 4), CLASSES, [0.5] * channels,
-                           [2.0] * channels, latent_res, latent_res * 4)
+                           SparseLatentDiT(2, channels, width, 2, 2, 64, 2.0, 4, conv_blocks), CLASSES,
+                           [0.5] * channels, [2.0] * channels, latent_res, latent_res * 4)
 
 
 def randomise(module: torch.nn.Module) -> None:
@@ -80,8 +80,9 @@ def test_networks_run_at_any_resolution_and_condition_on_time_and_class():
         gen.structure(x, torch.rand(1), torch.tensor([3]))
 
 
-def test_sparse_dit_items_do_not_see_each_other():
-    gen = tiny()
+@pytest.mark.parametrize("conv_blocks", [0, 1])
+def test_sparse_dit_items_do_not_see_each_other(conv_blocks):
+    gen = tiny(conv_blocks=conv_blocks)
     randomise(gen)
     c0 = torch.tensor([[0, 1, 1, 1], [0, 2, 1, 1], [0, 3, 3, 2]])
     c1 = torch.tensor([[1, 5, 5, 5], [1, 6, 5, 5]])

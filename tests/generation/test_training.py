@@ -76,7 +76,7 @@ def test_generator_experiments_compose_and_check(tmp_path):
         cfg = compose_cfg("train", tmp_path, [f"experiment={exp}"])
         check_config(cfg)
         assert cfg.trainer.accelerator == "cpu" and "encoder" not in cfg.model
-        assert cfg.data.meshes.res in (32, 64)
+        assert cfg.data.meshes.res == 32
     cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", "generator=base"])
     assert cfg.model.dit.channels == 256
 
