@@ -147,6 +147,7 @@ def test_trainer_options_instantiate(tmp_path, trainer):
 
 
 GPU_EXPERIMENTS = {"overfit", "corpus_vae"}  # paper-scale runs (Table 3, the shipped model); the others: CPU
+LONG_CPU_EXPERIMENTS = {"corpus_vae_cpu"}  # the shipped model's CPU fallback: an hour, not a quick check
 
 
 def meshes_override(tmp_path: Path, request, experiment: str) -> list[str]:
@@ -166,7 +167,7 @@ def test_experiments_compose_and_instantiate(tmp_path, request, experiment):
     if experiment in GPU_EXPERIMENTS:
         assert cfg.trainer.accelerator == "auto" and cfg.data.res == (128 if experiment == "overfit" else 32)
     else:
-        assert cfg.trainer.accelerator == "cpu" and cfg.trainer.max_steps <= 500
+        assert cfg.trainer.accelerator == "cpu" and (cfg.trainer.max_steps <= 500 or experiment in LONG_CPU_EXPERIMENTS)
     model = hydra.utils.instantiate(cfg.model)
     dm = hydra.utils.instantiate(cfg.data)
     assert model.net.res == dm.res == cfg.data.res

@@ -301,7 +301,8 @@ def test_sampler_shards_disjointly_per_rank_and_resumes_on_another_world_size(n)
 
 def test_every_remesher_setting_reaches_the_remesh_call_and_the_cache_key(cache, monkeypatch):
     """crossing_iters (like any output setting of the Remesher) changes the settings, the cache folder,
-    the remesh call and so the outputs; only res (data.res) and device do not come from the Remesher."""
+    the remesh call and so the outputs (of the envelope, whose crossings it places; the true surface finds
+    most crossings by ray); only res (data.res) and device do not come from the Remesher."""
     import topomesh.remesh.pipeline as pipeline
 
     seen = []
@@ -312,7 +313,8 @@ def test_every_remesher_setting_reaches_the_remesh_call_and_the_cache_key(cache,
         return real(*args, **kwargs)
 
     monkeypatch.setattr(pipeline, "remesh", spy)
-    dms = {iters: MeshDataModule(ProceduralSource(2, seed=5), res=16, remesher=Remesher(res=64, crossing_iters=iters),
+    dms = {iters: MeshDataModule(ProceduralSource(2, seed=5), res=16,
+                                 remesher=Remesher(res=64, crossing_iters=iters, surface="envelope"),
                                  cache_dir=str(cache), samples=256, holdout=False, progress=False)
            for iters in (1, 4)}
     assert dms[1].settings().identity() != dms[4].settings().identity()

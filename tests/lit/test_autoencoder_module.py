@@ -39,9 +39,9 @@ def tiny(decoder_cls=FlexiDecoupledDecoder, **kw) -> TopoVAE:
 
 
 # With the remeshed mesh's vertices as input, DMC puts about one vertex in each surface voxel, so the
-# voxel-point softmax is over a single point: its value is 1 whatever the score, and the shared query
-# and the key projection get exactly zero gradient. Dense surface samples (several points per voxel)
-# train them too.
+# voxel-point softmax is often over a single point: its value is 1 whatever the score, and the shared
+# query and the key projection can get exactly zero gradient. Dense surface samples (several points
+# per voxel) always train them.
 SINGLE_POINT_VOXEL_PARAMS = {"net.encoder.query", "net.encoder.key.weight", "net.encoder.key.bias"}
 
 
@@ -60,7 +60,9 @@ def test_gradients_reach_every_parameter(cache_dir, cls, points):
         assert bool(torch.isfinite(p.grad).all()), f"{name} has a non-finite gradient"
         if float(p.grad.abs().sum()) == 0:
             zero.add(name)
-    assert zero == (set() if points == "samples" else SINGLE_POINT_VOXEL_PARAMS), sorted(zero)
+    # vertices: the voxels that hold one vertex leave those three without gradient; how many voxels
+    # hold more than one depends on the remesher's surface (the true surface's vertices sit elsewhere)
+    assert zero == set() if points == "samples" else zero <= SINGLE_POINT_VOXEL_PARAMS, sorted(zero)
 
 
 def test_switches_are_attributes_the_training_step_reads(batch, monkeypatch):
