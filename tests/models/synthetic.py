@@ -8,6 +8,10 @@ from topomesh.geometry import shapes
 from topomesh.geometry.dmc_grid import DMCGrid, dmc_grid_from_mesh
 from topomesh.geometry.flexicubes import flexicubes, to_unit_cube
 from topomesh.geometry.grid import SparseGrid
+from topomesh.models.autoencoder import MeshAutoencoder
+from topomesh.models.decoder import FlexiDecoupledDecoder
+from topomesh.models.encoder import VoxelPointEncoder
+from topomesh.models.latent import DiagonalGaussianLatent
 
 
 def sdf_gt(sdf=shapes.sphere, res: int = 16, dtype=torch.float32,
@@ -30,3 +34,21 @@ def encoder_points(gt: DMCGrid) -> tuple[torch.Tensor, torch.Tensor]:
     """The GT mesh's vertices in [-1, 1] and their normals, the encoder's input as in the paper."""
     mesh = gt.to_mesh()
     return to_unit_cube(mesh.verts, gt.res), vertex_normals(mesh.verts, mesh.faces)
+
+
+def tiny_model():
+    torch.manual_seed(0)
+    enc = VoxelPointEncoder(16, channels=(8, 16, 16), out_channels=16, num_freqs=4, attn_heads=2, depth=1,
+                            num_heads=2, window_size=16)
+    dec = FlexiDecoupledDecoder(8, (16, 16, 8), depth=1, num_heads=2, window_size=16)
+    return MeshAutoencoder(enc, DiagonalGaussianLatent(16, 8), dec)
+
+
+def batch_of(gts):
+    pts, nrm, batch = [], [], []
+    for b, gt in enumerate(gts):
+        p, n = encoder_points(gt)
+        pts.append(p.float())
+        nrm.append(n.float())
+        batch.append(torch.full((p.shape[0],), b))
+    return torch.cat(pts), torch.cat(nrm), torch.cat(batch)

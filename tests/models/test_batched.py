@@ -130,7 +130,7 @@ def test_batched_gt_voxel_sets_equal_a_per_gt_loop(gts):
 
 
 def test_pruning_targets_built_for_gt_pruning_are_reused_by_the_loss(gts):
-    from tests.models.test_precision import batch_of, tiny_model
+    from tests.models.synthetic import batch_of, tiny_model
     from topomesh.losses import prune_bce
     from topomesh.models.targets import gt_voxel_key_pyramid
 

@@ -6,32 +6,10 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tests.models.synthetic import encoder_points, sdf_gt
+from tests.models.synthetic import batch_of, encoder_points, sdf_gt, tiny_model
 from topomesh.geometry import shapes
 from topomesh.losses import TopoMeshLoss
-from topomesh.models.autoencoder import MeshAutoencoder
 from topomesh.models.compile import compile_dense_parts, dense_parts
-from topomesh.models.decoder import FlexiDecoupledDecoder
-from topomesh.models.encoder import VoxelPointEncoder
-from topomesh.models.latent import DiagonalGaussianLatent
-
-
-def tiny_model():
-    torch.manual_seed(0)
-    enc = VoxelPointEncoder(16, channels=(8, 16, 16), out_channels=16, num_freqs=4, attn_heads=2, depth=1,
-                            num_heads=2, window_size=16)
-    dec = FlexiDecoupledDecoder(8, (16, 16, 8), depth=1, num_heads=2, window_size=16)
-    return MeshAutoencoder(enc, DiagonalGaussianLatent(16, 8), dec)
-
-
-def batch_of(gts):
-    pts, nrm, batch = [], [], []
-    for b, gt in enumerate(gts):
-        p, n = encoder_points(gt)
-        pts.append(p.float())
-        nrm.append(n.float())
-        batch.append(torch.full((p.shape[0],), b))
-    return torch.cat(pts), torch.cat(nrm), torch.cat(batch)
 
 
 def run(model, gts, autocast: bool):
