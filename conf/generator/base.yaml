@@ -16,3 +16,4 @@ dit:
   window_size: 1024
   mlp_ratio: 4.0
   pos_freqs: 8
+  conv_blocks: 0       # residual sparse 3^3 conv blocks before / after the transformer

@@ -14,3 +14,4 @@ dit:                  # stage 2: sparse DiT over the occupied latent voxels
   window_size: 256    # voxels per attention window (>= a shape's voxel count: full attention)
   mlp_ratio: 2.0
   pos_freqs: 4
+  conv_blocks: 0       # residual sparse 3^3 conv blocks before / after the transformer

@@ -43,6 +43,7 @@ def one_error_line(capsys) -> str:
     (["--num", "0"], "--num must be >= 1"),
     (["--steps", "0"], "--steps must be >= 1"),
     (["--cfg", "nan"], "--cfg must be a finite number"),
+    (["--threads", "0"], "--threads must be >= 1"),
     (["--device", "tpu"], "unknown device 'tpu': use cpu, cuda or cuda:N"),
     (["--device", "meta"], "device must be cpu or cuda"),
 ])

@@ -63,6 +63,11 @@ def main(argv=None) -> int:
         if isinstance(obj, dict) and "pytorch-lightning_version" in obj:
             gen, config, meta = checkpoint_generator(src)
             provenance = {"checkpoint": {**meta, "file": src.name, "sha256": sha256_file(src)}}
+            run_export = src.parent.parent / "generator.pt"  # <run>/checkpoints/x.ckpt: the run's own export
+            if run_export.is_file():
+                training = read_generator(run_export).get("provenance", {}).get("training")
+                if training:
+                    provenance["training"] = training
         else:
             stored = read_generator(src)
             gen = generator_from_state(stored["config"]["generator"], stored["state_dict"], src)

@@ -35,6 +35,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--weights", default=None, help="generator weights file (default: the shipped one)")
     ap.add_argument("--vae", default=None, help="Topo-VAE weights file (default: the shipped one)")
     ap.add_argument("--batch-size", type=int, default=64, help="shapes sampled and decoded per batch (default 64)")
+    ap.add_argument("--threads", type=int, default=None,
+                    help="torch CPU threads (default: torch's; 1 is much faster on a small or shared CPU)")
     ap.add_argument("--no-render", action="store_true", help="skip grid.png")
     ap.add_argument("--list-classes", action="store_true", help="print the generator's classes and exit")
     return ap.parse_args(argv)
@@ -54,6 +56,8 @@ def _check_numbers(args) -> str | None:
         return f"--cfg must be a finite number >= 0, got {args.cfg}"
     if args.batch_size < 1:
         return f"--batch-size must be >= 1, got {args.batch_size}"
+    if args.threads is not None and args.threads < 1:
+        return f"--threads must be >= 1, got {args.threads}"
     for flag, path in (("--weights", args.weights), ("--vae", args.vae)):
         if path is not None and not Path(path).is_file():
             return f"{flag}: file not found: {path}"
@@ -80,6 +84,8 @@ def main(argv=None) -> int:
     from topomesh.render import png_bytes
     from topomesh.utils.files import atomic_write
 
+    if args.threads is not None:
+        torch.set_num_threads(args.threads)
     try:
         dev = resolve_device(args.device)
     except ValueError as exc:

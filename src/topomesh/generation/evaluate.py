@@ -120,8 +120,9 @@ def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, referen
         if out is not None:
             _write_class(out, name, meshes, render_size, max_renders)
     result = {"classes": per_class, "mean": {key: _mean(list(per_class.values()), key) for key in REPORTED},
-              "seconds": timing, "settings": {"steps": steps, "cfg": cfg, "shift": shift, "seed": seed,
-                                              "points": points, "num_samples": num_samples}}
+              "seconds": timing, "device": str(dev),
+              "settings": {"steps": steps, "cfg": cfg, "shift": shift, "seed": seed, "points": points,
+                           "num_samples": num_samples}}
     if base:
         result["baseline"] = base
         result["baseline_mean"] = {key: _mean(list(base.values()), key) for key in REPORTED}

@@ -210,10 +210,15 @@ class LatentFlowModule(L.LightningModule):
         cfg = self.generator_config()
         spec = cfg["generator"]
         self.generator.latent_res, self.generator.res = int(spec["latent_res"]), int(spec["res"])
-        prov = {"training": {"steps": int(self.global_step), "epochs": int(self.current_epoch),
-                             "label_dropout": self.label_dropout, "t_sampling": self.t_sampling,
-                             "classes": list(self.generator.classes), "res": int(spec["res"]),
-                             "latent_res": int(spec["latent_res"])}}
+        train = {"steps": int(self.global_step), "epochs": int(self.current_epoch),
+                 "label_dropout": self.label_dropout, "t_sampling": self.t_sampling,
+                 "classes": list(self.generator.classes), "res": int(spec["res"]),
+                 "latent_res": int(spec["latent_res"])}
+        dm = getattr(self.trainer, "datamodule", None)
+        if dm is not None and hasattr(dm, "meshes") and "train" in getattr(dm, "splits", {}):
+            train["data"] = dm.meshes.source.describe()
+            train["train_items"] = len({it["id"] for it in dm.splits["train"].items})
+        prov = {"training": train}
         save_generator(root / "generator.pt", self.generator, cfg["vae"], prov)
         write_card(root / "generator.pt", root / "GENERATOR_CARD.md")
 

@@ -69,7 +69,7 @@ def model_card(info: GeneratorInfo, size: int | None = None) -> str:
         sec = ev.get("seconds")
         if sec:
             out += ["", "Seconds: " + ", ".join(f"{k} {_fmt(float(v))}" for k, v in sec.items())
-                    + (f" ({ev['device']})" if ev.get("device") else "") + "."]
+                    + (f", on {ev['device']}" if ev.get("device") else "") + "."]
         out.append("")
     out += ["## Provenance", "", "```json", json.dumps(p, indent=2, sort_keys=True), "```", ""]
     return "\n".join(out)
