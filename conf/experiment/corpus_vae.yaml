@@ -1,6 +1,7 @@
 # @package _global_
 # The shipped Topo-VAE: the default model trained on the corpus (procedural CAD families + pybullet
-# objects; the shared meshes held out) with the progressive curriculum 32 -> 64 -> 128 on one GPU.
+# objects; the shared meshes held out) with the progressive curriculum 32 -> 64 on one GPU, sized for
+# about ten GPU minutes (add [3000, 128] to the stages and raise max_steps where more time is had).
 # Resumable: rerun with hydra.run.dir=<run> ckpt_path=last (scripts/gpu/train_corpus.sh does).
 #   python train.py experiment=corpus_vae trainer=gpu remesher.device=cuda
 defaults:
@@ -34,7 +35,7 @@ model:
   num_renders: 2
 
 trainer:
-  max_steps: 4500
+  max_steps: 3000
   check_val_every_n_epoch: 1
   limit_val_batches: 16
   log_every_n_steps: 20
@@ -44,10 +45,10 @@ callbacks:
     schedule: linear
     start: 1.0
     end: 0.2
-    decay_start: 500
+    decay_start: 300
     decay_steps: ${trainer.max_steps}
   progressive_resolution:
-    stages: [[0, 32], [1500, 64], [3000, 128]]
+    stages: [[0, 32], [500, 64]]
   model_checkpoint:
     every_n_train_steps: 100
     save_top_k: 0
