@@ -24,11 +24,20 @@ class SweepError(ValueError):
     """A sweep folder without usable runs."""
 
 
-def read_overrides(run: Path) -> dict[str, str]:
-    """``key=value`` overrides of a run from Hydra's ``.hydra/overrides.yaml`` (a YAML list of strings)."""
+# overrides that continue a run rather than define a variant
+IGNORED_OVERRIDES = ("ckpt_path",)
+
+
+def read_overrides(run: Path, sweep_dir: Path | None = None) -> dict[str, str]:
+    """``key=value`` overrides of a run from Hydra's ``.hydra/overrides.yaml`` (a YAML list of strings):
+    the run folder's, else the nearest parent's below ``sweep_dir`` (an evaluation written inside its
+    training run, as scripts/ablations.sh does, is named by that run's overrides)."""
     f = run / ".hydra" / "overrides.yaml"
-    if not f.is_file():
-        return {}
+    while not f.is_file():
+        if sweep_dir is None or run == sweep_dir or sweep_dir not in run.parents:
+            return {}
+        run = run.parent
+        f = run / ".hydra" / "overrides.yaml"
     out = {}
     for line in f.read_text().splitlines():
         item = line.strip()
@@ -37,7 +46,8 @@ def read_overrides(run: Path) -> dict[str, str]:
         item = item[2:].strip().strip("'\"")
         if "=" in item:
             k, v = item.split("=", 1)
-            out[k] = v
+            if k not in IGNORED_OVERRIDES:
+                out[k.lstrip("+~")] = v
     return out
 
 
@@ -57,7 +67,7 @@ def collect(sweep_dir: Path, metrics: tuple[str, ...] = DEFAULT_METRICS) -> tupl
     runs = find_runs(sweep_dir)
     if not runs:
         raise SweepError(f"{sweep_dir}: no run folder with a metrics.json (did the runs finish their test step?)")
-    overrides = [read_overrides(r) for r in runs]
+    overrides = [read_overrides(r, sweep_dir) for r in runs]
     keys = sorted({k for o in overrides for k in o})
     varying = [k for k in keys if len({o.get(k) for o in overrides}) > 1] or keys
     rows = []

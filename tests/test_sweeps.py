@@ -23,8 +23,33 @@ import collect_sweep  # noqa: E402
 
 
 def test_the_five_ablations_exist():
-    assert SWEEPS == ["decoder_ablation", "loss_ablation", "remesher_ablation", "resolution_ablation",
-                      "teacher_forcing"]
+    assert SWEEPS == ["decoder_ablation", "loss_ablation", "paper_ablations", "remesher_ablation",
+                      "resolution_ablation", "teacher_forcing"]
+
+
+def test_every_paper_ablation_changes_one_factor_of_the_reference(tmp_path):
+    def composed(variant):
+        with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+            return compose("train", overrides=[*path_overrides(tmp_path), "experiment=ablation_cpu",
+                                               f"+ablation={variant}"])
+
+    def factors(c):
+        pr = c.callbacks.get("progressive_resolution")
+        return {"decoder": c.model.decoder._target_, "loss": c.model.loss._target_,
+                "teacher_forcing": c.callbacks.teacher_forcing.schedule,
+                "progressive": None if pr is None else str(list(pr.stages)), "distance": c.remesher.distance}
+
+    ref = factors(composed("default"))
+    variants = (REPO / "conf" / "sweep" / "paper_ablations.yaml").read_text().split("+ablation:")[1].split()[0]
+    names = variants.split(",")
+    assert names[0] == "default" and len(names) == 6
+    changed = {}
+    for v in names[1:]:
+        f = factors(composed(v))
+        changed[v] = [k for k in ref if f[k] != ref[k]]
+    assert changed == {"coupled_decoder": ["decoder"], "render_loss": ["loss"],
+                       "no_teacher_forcing": ["teacher_forcing"], "fixed_resolution": ["progressive"],
+                       "l2_ground_truth": ["distance"]}
 
 
 @pytest.mark.parametrize("sweep", SWEEPS)
@@ -55,10 +80,19 @@ def test_collect_sweep_on_synthetic_runs(tmp_path):
         _run(tmp_path, str(i), {"test/cd": cd, "test/f1": 0.9 - cd, "test/anc": 0.95, "train/loss": 1.0},
              [f"decoder={dec}", "experiment=smoke"])
     (tmp_path / "10").mkdir()  # a job that never finished: skipped
+    # an evaluation inside its training run (scripts/ablations.sh): named by the run's overrides
+    (tmp_path / "2" / "heldout").mkdir(parents=True)
+    (tmp_path / "2" / ".hydra").mkdir()
+    (tmp_path / "2" / ".hydra" / "overrides.yaml").write_text("- +decoder=coupled\n- ckpt_path=last\n"
+                                                             "- experiment=smoke\n")
+    (tmp_path / "2" / "heldout" / "metrics.json").write_text(json.dumps({"test/cd": 0.05}))
     assert collect_sweep.main([str(tmp_path), "--out", str(tmp_path / "table")]) == 0
     rows = list(csv.DictReader((tmp_path / "table" / "sweep.csv").open()))
-    assert [r["decoder"] for r in rows] == ["flexi_decoupled", "flexi"]  # only the swept key is a column
-    assert [float(r["test/cd"]) for r in rows] == [0.01, 0.03]
+    # only the swept key is a column (not experiment, nor the resume's ckpt_path)
+    assert list(rows[0]) == ["run", "decoder", "test/cd", "test/f1", "test/f1_sharp", "test/anc"]
+    assert [r["decoder"] for r in rows] == ["flexi_decoupled", "flexi", "coupled"]
+    assert [r["run"] for r in rows] == ["0", "1", "2/heldout"]
+    assert [float(r["test/cd"]) for r in rows] == [0.01, 0.03, 0.05]
     assert rows[0]["test/f1_sharp"] == ""  # missing metric
     md = (tmp_path / "table" / "sweep.md").read_text()
     assert "| 1 | flexi | 0.0300 | 0.8700 | - | 0.9500 |" in md and "experiment" not in md

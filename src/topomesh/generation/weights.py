@@ -27,6 +27,7 @@ from topomesh.generation.generator import LatentGenerator, build_generator
 from topomesh.pretrained.spec import SpecError, check_plain
 from topomesh.pretrained.weights import (
     WeightsError,
+    check_payload,
     checkpoint_meta,
     resolve_device,
     state_digest,
@@ -116,14 +117,7 @@ def read_generator(path) -> dict:
             raise WeightsError(f"{p}: a Lightning checkpoint; export it first "
                                f"(python -m topomesh.cli.export_generator {p} OUT.pt)")
         raise WeightsError(f"{p}: not a topomesh generator file (no format {FORMAT!r} marker)")
-    if obj.get("format_version") != FORMAT_VERSION:
-        raise WeightsError(f"{p}: generator format version {obj.get('format_version')!r}; this topomesh reads "
-                           f"version {FORMAT_VERSION}")
-    state = obj.get("state_dict")
-    if not isinstance(state, dict) or not state or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise WeightsError(f"{p}: the state_dict entry is missing or not a dict of tensors")
-    if obj.get("state_sha256") != state_digest(state):
-        raise WeightsError(f"{p}: the weights do not match their checksum (the file is corrupt)")
+    check_payload(obj, p, "generator", FORMAT_VERSION)
     _check_config(obj.get("config"), p)
     try:
         check_plain(obj.get("provenance", {}), "provenance")

@@ -184,20 +184,26 @@ def _checked(obj, p: Path) -> dict:
             raise WeightsError(f"{p}: a Lightning checkpoint, not a topomesh weights file (load it with its run's "
                                f"config, or convert it with topomesh-export-weights)")
         raise WeightsError(f"{p}: not a topomesh weights file (no format {FORMAT!r} marker)")
-    if obj.get("format_version") != FORMAT_VERSION:
-        raise WeightsError(f"{p}: weights format version {obj.get('format_version')!r}; this topomesh reads "
-                           f"version {FORMAT_VERSION}")
-    state = obj.get("state_dict")
-    if not isinstance(state, dict) or not state or not all(isinstance(v, torch.Tensor) for v in state.values()):
-        raise WeightsError(f"{p}: the state_dict entry is missing or not a dict of tensors")
-    if obj.get("state_sha256") != state_digest(state):
-        raise WeightsError(f"{p}: the weights do not match their checksum (the file is corrupt)")
+    check_payload(obj, p, "weights", FORMAT_VERSION)
     try:
         obj["config"] = check_config(obj.get("config"))
         check_plain(obj.get("provenance", {}), "provenance")
     except SpecError as exc:
         raise WeightsError(f"{p}: {exc}") from exc
     return obj
+
+
+def check_payload(obj: dict, p: Path, what: str, version: int) -> None:
+    """The checks that every topomesh weights payload shares: the format ``version`` (``what`` names the
+    format in the message) and a non-empty state dict of tensors that matches its checksum."""
+    if obj.get("format_version") != version:
+        raise WeightsError(f"{p}: {what} format version {obj.get('format_version')!r}; this topomesh reads "
+                           f"version {version}")
+    state = obj.get("state_dict")
+    if not isinstance(state, dict) or not state or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise WeightsError(f"{p}: the state_dict entry is missing or not a dict of tensors")
+    if obj.get("state_sha256") != state_digest(state):
+        raise WeightsError(f"{p}: the weights do not match their checksum (the file is corrupt)")
 
 
 def checkpoint_state(ckpt: Mapping, path) -> dict[str, torch.Tensor]:
