@@ -9,6 +9,7 @@ import shutil
 import signal
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -18,6 +19,7 @@ from topomesh import codec
 from topomesh.data import manifest as mf
 from topomesh.data.prepare import PrepareSettings, discover, prepare_dataset
 from topomesh.remesh.pipeline import Remesher
+from topomesh.utils.files import folder_lock
 
 GOOD = ["featuretype.stl", "joined_tetrahedra.obj", "soup.stl", "thingi10k_59849.stl"]
 SETTINGS = PrepareSettings(res=16, samples=512)
@@ -64,6 +66,25 @@ def test_broken_files_go_to_the_failures_log(tmp_path, shared_meshes):
     rep4 = prepare_dataset(src, out, SETTINGS, workers=0, progress=False)
     assert (rep4.dropped, rep4.done) == (1, 1)
     assert sorted(_manifest_ids(out)) == sorted(e["id"] for e in entries)
+
+
+def test_a_second_run_on_the_folder_waits_and_keeps_the_first_runs_files(tmp_path, shared_meshes):
+    # two trainings sharing a cache: the second must neither delete the first's files in flight
+    # (it used to remove every .tmp-* file as stale) nor prepare the items again
+    src = _collection(tmp_path, shared_meshes, names=GOOD[:1], broken=False)
+    out = tmp_path / "out"
+    reports = []
+    with folder_lock(out):  # the first run, preparing
+        in_flight = out / ".manifest.jsonl.tmp-1"
+        in_flight.write_bytes(b"being written")
+        second = threading.Thread(target=lambda: reports.append(
+            prepare_dataset(src, out, SETTINGS, workers=0, progress=False)))
+        second.start()
+        second.join(1.0)
+        assert second.is_alive() and in_flight.exists()  # waiting, the file untouched
+    second.join(120)
+    assert not second.is_alive() and (reports[0].done, reports[0].failed) == (1, 0)
+    assert _manifest_ids(out) == [Path(GOOD[0]).stem]
 
 
 def test_settings_mismatch_is_refused(tmp_path, shared_meshes):

@@ -27,7 +27,7 @@ from topomesh.data.backends import run_items
 from topomesh.data.prepare_types import Item, PrepareSettings
 from topomesh.data.worker import prepare_item
 from topomesh.remesh.io import MESH_SUFFIXES
-from topomesh.utils.files import atomic_write
+from topomesh.utils.files import atomic_write, folder_lock
 
 __all__ = ["Item", "PrepareReport", "PrepareSettings", "discover", "load_state", "mesh_files", "prepare_dataset",
            "prepare_item"]
@@ -147,8 +147,16 @@ def prepare_dataset(src, out, settings: PrepareSettings, *, workers: int = 1, ba
                     include: Sequence[str] | None = None) -> PrepareReport:
     """Prepare every item of ``src`` (those matching ``include``, see ``discover``) into ``out`` (see the
     module docstring)."""
-    t0 = time.perf_counter()
     out = Path(out)
+    # a second run on the same folder waits, then finds the items done (and keeps its partial files)
+    with folder_lock(out):
+        return _prepare_locked(src, out, settings, workers=workers, backend=backend, retry_failed=retry_failed,
+                               limit=limit, progress=progress, include=include)
+
+
+def _prepare_locked(src, out: Path, settings: PrepareSettings, *, workers, backend, retry_failed, limit, progress,
+                    include) -> PrepareReport:
+    t0 = time.perf_counter()
     items = discover(src, include)
     if limit is not None:
         items = items[:limit]
