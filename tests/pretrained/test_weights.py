@@ -188,3 +188,14 @@ def test_resolution_and_device_checks(tmp_path):
     if not torch.cuda.is_available():
         with pytest.raises(ValueError, match="CUDA is not available"):
             load_autoencoder(tmp_path / "w.pt", "cuda")
+
+
+def test_the_shipped_model_card_is_the_one_its_weights_generate():
+    from topomesh.pretrained.model_card import model_card
+
+    _, info = load_autoencoder()
+    card = model_card(info, DEFAULT_WEIGHTS.stat().st_size)
+    assert card.startswith(f"# Model card: {DEFAULT_WEIGHTS.name}\n")
+    # the train / held-out gap reads as training items, not as a resolution
+    assert "training items:" in card and "_training_items" not in card.split("## Provenance")[0]
+    assert (DEFAULT_WEIGHTS.parent.parent / "MODEL_CARD.md").read_text() == card

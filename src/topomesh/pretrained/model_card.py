@@ -96,7 +96,10 @@ def model_card(info: WeightsInfo, size: int | None = None) -> str:
     if held:
         for res, block in sorted(held.items(), key=lambda kv: str(kv[0])):
             means = block.get("means", {})
-            out += [f"At {res}³ on {len(block.get('meshes', block.get('per_mesh', {})))} held-out meshes:", "",
+            # keys are "<res>" (held-out meshes) or "<res>_<what>", e.g. "32_training_items" (the gap)
+            res_, _, what = str(res).partition("_")
+            n = len(block.get('meshes', block.get('per_mesh', {})))
+            out += [f"At {res_}³ on {n} {what.replace('_', ' ') or 'held-out meshes'}:", "",
                     *_table([{"": "mean", **means}], ("", *METRIC_COLUMNS)), ""]
     else:
         out += ["Not measured for this file yet.", ""]
