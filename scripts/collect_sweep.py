@@ -77,7 +77,10 @@ def collect(sweep_dir: Path, metrics: tuple[str, ...] = DEFAULT_METRICS) -> tupl
         row.update({k: ov.get(k, "") for k in varying})
         row.update({m: (float(values[m]) if m in values else None) for m in metrics})
         rows.append(row)
-    return varying, rows
+    # a training run's own metrics.json beside the evaluation inside it (scripts/ablations.sh) holds
+    # none of the test metrics: only the evaluation is a row
+    scored = [r for r in rows if any(r[m] is not None for m in metrics)]
+    return varying, scored or rows
 
 
 def _fmt(v) -> str:
