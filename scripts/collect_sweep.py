@@ -5,7 +5,8 @@
 Every run folder under SWEEP_DIR that holds a ``metrics.json`` (written by the train CLI after the
 test step) is a row. A run is named by the overrides (``.hydra/overrides.yaml``) that differ between
 the runs of the sweep (the swept parameters), e.g. ``decoder=flexi``. Writes ``sweep.md``,
-``sweep.csv`` and ``sweep.png`` into ``--out`` (default: SWEEP_DIR).
+``sweep.csv`` and ``sweep.png`` into ``--out`` (default: SWEEP_DIR); ``--mean-over seed`` also writes
+``sweep_mean.md`` / ``.csv``: each setting of the other swept overrides averaged over the seeds.
 """
 
 from __future__ import annotations
@@ -83,6 +84,38 @@ def collect(sweep_dir: Path, metrics: tuple[str, ...] = DEFAULT_METRICS) -> tupl
     return varying, scored or rows
 
 
+def mean_over(varying: list[str], rows: list[dict], metrics: tuple[str, ...], keys: list[str]):
+    """Rows averaged over the values of ``keys`` (e.g. the seed): one row per setting of the other varying
+    overrides, in first-seen order; each metric is its mean over the runs that have it, ``<metric> ±``
+    half its range (max - min) / 2, and ``n`` the number of runs. Returns (columns, rows)."""
+    unknown = [k for k in keys if k not in varying]
+    if unknown:
+        raise SweepError(f"--mean-over {' '.join(unknown)}: not a varying override (varying: {', '.join(varying)})")
+    rest = [k for k in varying if k not in keys]
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(tuple(r[k] for k in rest), []).append(r)
+    out = []
+    for setting, runs in groups.items():
+        row = {"run": f"mean of {len(runs)}", **dict(zip(rest, setting, strict=True)), "n": len(runs)}
+        for m in metrics:
+            vals = [r[m] for r in runs if r[m] is not None]
+            row[m] = sum(vals) / len(vals) if vals else None
+            row[f"{m} ±"] = (max(vals) - min(vals)) / 2 if vals else None
+        out.append(row)
+    return rest, out
+
+
+def write_mean_markdown(path: Path, rest: list[str], rows: list[dict], metrics: tuple[str, ...], title: str) -> None:
+    head = [*rest, "n", *metrics]
+    lines = [f"# {title}", "", "Mean over the runs, ± half their range.", "",
+             "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        cells = [f"{_fmt(r[m])} ± {_fmt(r[f'{m} ±'])}" if r[m] is not None else "-" for m in metrics]
+        lines.append("| " + " | ".join([*(str(r[k]) for k in rest), str(r["n"]), *cells]) + " |")
+    path.write_text("\n".join(lines) + "\n")
+
+
 def _fmt(v) -> str:
     return "-" if v is None else f"{v:.4f}"
 
@@ -129,10 +162,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("sweep_dir", type=Path)
     ap.add_argument("--out", type=Path, default=None, help="output folder (default: SWEEP_DIR)")
     ap.add_argument("--metrics", default=",".join(DEFAULT_METRICS), help="comma-separated metric keys")
+    ap.add_argument("--mean-over", nargs="+", default=None, metavar="KEY",
+                    help="also average over these overrides (e.g. seed): sweep_mean.md / .csv")
     args = ap.parse_args(argv)
     metrics = tuple(m.strip() for m in args.metrics.split(",") if m.strip())
     try:
         varying, rows = collect(args.sweep_dir, metrics)
+        means = mean_over(varying, rows, metrics, args.mean_over) if args.mean_over else None
     except SweepError as exc:
         print(f"collect_sweep: error: {exc}", file=sys.stderr)
         return 2
@@ -143,6 +179,16 @@ def main(argv: list[str] | None = None) -> int:
     write_csv(out / "sweep.csv", varying, rows, metrics)
     write_chart(out / "sweep.png", varying, rows, metrics, title)
     print(f"{len(rows)} runs -> {out / 'sweep.md'}, {out / 'sweep.csv'}, {out / 'sweep.png'}")
+    if means is not None:
+        rest, mrows = means
+        write_mean_markdown(out / "sweep_mean.md", rest, mrows, metrics,
+                            f"{title}, mean over {' '.join(args.mean_over)}")
+        cols = ["run", *rest, "n", *(c for m in metrics for c in (m, f"{m} ±"))]
+        with (out / "sweep_mean.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=cols)
+            w.writeheader()
+            w.writerows({c: ("" if r[c] is None else r[c]) for c in cols} for r in mrows)
+        print(f"{len(mrows)} settings -> {out / 'sweep_mean.md'}, {out / 'sweep_mean.csv'}")
     return 0
 
 

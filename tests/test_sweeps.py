@@ -100,6 +100,20 @@ def test_collect_sweep_on_synthetic_runs(tmp_path):
     assert (tmp_path / "table" / "sweep.png").read_bytes()[:4] == b"\x89PNG"
 
 
+def test_collect_sweep_mean_over_seeds(tmp_path, capsys):
+    for i, (dec, seed, f1) in enumerate((("flexi_decoupled", 0, 0.30), ("flexi", 0, 0.28),
+                                         ("flexi_decoupled", 1, 0.34), ("flexi", 1, 0.28))):
+        _run(tmp_path, str(i), {"test/f1": f1}, [f"decoder={dec}", f"seed={seed}"])
+    assert collect_sweep.main([str(tmp_path), "--metrics", "test/f1", "--mean-over", "seed"]) == 0
+    rows = list(csv.DictReader((tmp_path / "sweep_mean.csv").open()))
+    assert [(r["decoder"], r["n"]) for r in rows] == [("flexi_decoupled", "2"), ("flexi", "2")]
+    assert float(rows[0]["test/f1"]) == pytest.approx(0.32) and float(rows[0]["test/f1 ±"]) == pytest.approx(0.02)
+    assert float(rows[1]["test/f1 ±"]) == 0.0
+    assert "| flexi_decoupled | 2 | 0.3200 ± 0.0200 |" in (tmp_path / "sweep_mean.md").read_text()
+    assert collect_sweep.main([str(tmp_path), "--mean-over", "lr"]) == 2  # not swept: a clear error
+    assert "--mean-over lr: not a varying override" in capsys.readouterr().err
+
+
 def test_collect_sweep_without_runs_is_a_clear_error(tmp_path, capsys):
     assert collect_sweep.main([str(tmp_path)]) == 2
     assert "no run folder with a metrics.json" in capsys.readouterr().err
