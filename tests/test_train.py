@@ -187,6 +187,18 @@ def test_init_weights_starts_a_new_run_from_a_checkpoint(smoke_run, tmp_path, ca
         build(cfg)
 
 
+def test_init_weights_shipped_starts_from_the_package_weights(tmp_path, cache_dir):
+    from topomesh.pretrained.weights import load_autoencoder
+
+    cfg = compose_cfg("train", tmp_path, ["experiment=corpus_vae_cpu_finetune", "data.source.sources.shared=null",
+                                          *QUIET], cache=cache_dir)
+    assert cfg.init_weights == "shipped"
+    _, model, _ = build(cfg)
+    shipped, _ = load_autoencoder()
+    ref = shipped.state_dict()
+    assert all(torch.equal(t, ref[k]) for k, t in model.net.state_dict().items())
+
+
 def test_cli_rejects_bad_config_with_a_clear_message(tmp_path, cache_dir):
     r = _cli(["data.res=48", f"hydra.run.dir={tmp_path / 'r'}"], tmp_path, cache_dir)
     assert r.returncode == 2, r.stderr[-2000:]

@@ -164,9 +164,11 @@ def instantiate_list(cfg: DictConfig | None, what: str) -> list:
 
 def init_network(model, path: str) -> None:
     """Start ``model``'s network (``TopoVAE.net``) from a weights file or a run's checkpoint: its shapes
-    must match (ConfigError naming the first mismatch otherwise)."""
-    from topomesh.pretrained.weights import WeightsError, network_state
+    must match (ConfigError naming the first mismatch otherwise). ``shipped``: the package's weights."""
+    from topomesh.pretrained.weights import DEFAULT_WEIGHTS, WeightsError, network_state
 
+    if path == "shipped":
+        path = str(DEFAULT_WEIGHTS)
     try:
         state = network_state(path)
     except (WeightsError, FileNotFoundError) as exc:
