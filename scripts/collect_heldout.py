@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -125,6 +126,21 @@ def render_grid(folder: Path, out: Path, stems: list[str], size: int = 192) -> N
     Image.fromarray(grid).save(out, optimize=True)
 
 
+def provenance_block(heldout: dict[int, list[dict]], train: dict[int, list[dict]]) -> dict:
+    """The model card's held-out entries: ``"<res>"`` (the test split) and ``"<res>_training_items"``
+    (the gap), each with the metric means and the item ids."""
+    out = {}
+    for res, rows in heldout.items():
+        blocks = [(str(res), rows, "corpus test split (" + " + ".join(sorted({group_of(r["mesh"]) for r in rows}))
+                   + ")")]
+        if train.get(res):
+            blocks.append((f"{res}_training_items", train[res], "a sample of the training split"))
+        for key, items, split in blocks:
+            out[key] = {"means": {k: mean(items, k) for k in KEYS}, "meshes": sorted(r["mesh"] for r in items),
+                        "split": split}
+    return out
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("eval", type=Path)
@@ -132,6 +148,8 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=8, help="training batch size (shapes per step)")
     ap.add_argument("--out", type=Path, default=Path("docs/heldout"))
     ap.add_argument("--note", default="", help="a line on the training budget, quoted in the report")
+    ap.add_argument("--provenance", type=Path, default=None,
+                    help="also write the means as a JSON {'heldout': ...} for topomesh-export-weights --extra")
     a = ap.parse_args(argv)
     a.out.mkdir(parents=True, exist_ok=True)
     ress = sorted(int(p.name.split("_")[1]) for p in a.eval.glob("heldout_*") if p.name.split("_")[1].isdigit())
@@ -198,6 +216,8 @@ def main(argv=None) -> int:
             lines += [f"Dihedral angles, GT vs reconstruction, held-out items at {res}³:", "",
                       f"![dihedral {res}](dihedral_{res}.png)", ""]
     (a.out / "heldout.md").write_text("\n".join(lines))
+    if a.provenance:
+        a.provenance.write_text(json.dumps({"heldout": provenance_block(heldout, train)}, indent=2, sort_keys=True))
     print(a.out / "heldout.md")
     return 0
 
