@@ -1,7 +1,8 @@
 # @package _global_
 # The paper's ablations on held-out shapes at one small, equal budget that a 2-core CPU affords (issue 18):
 # the default model on a 260-item corpus (200 CAD parts + 60 pybullet objects; the shared meshes held
-# out), 16^3 -> 32^3, 1,200 steps at batch 4 (about 12 minutes a variant on one core). Each variant is one file of conf/ablation/; the sweep is
+# out), 16^3 -> 32^3, 1,200 steps at batch 4 (about 5 minutes a variant on one core). Each variant is
+# one file of conf/ablation/; the sweep is
 #   python train.py +sweep=paper_ablations experiment=ablation_cpu
 # and scripts/ablations.sh runs it, scores every run on the same L-inf ground truth and tabulates it.
 defaults:

@@ -3,6 +3,8 @@
 # fine-tuned on the true-surface ground truth (issue 17's default) of the same 1,000-item corpus at a
 # fixed 32^3 (the CPU ablations found the 16^3 -> 32^3 curriculum no help at this budget). A new run:
 #   python train.py experiment=corpus_vae_cpu_finetune [trainer.max_steps=...]
+# Measured (docs/results.md): +0.17 held-out F1 at 32^3, -0.045 at 64^3, so not shipped; 32^3 alone
+# does not carry over to 64^3: the next stage trains at 64^3.
 defaults:
   - corpus_vae_cpu
 
