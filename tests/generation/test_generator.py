@@ -116,7 +116,8 @@ def test_sampling_is_seeded_and_independent_of_the_batch_size():
     b = gen.sample(3, "plane", steps=2, seed=7, batch_size=1)
     c = gen.sample(3, "plane", steps=2, seed=8, batch_size=3)
     for x, y in zip(a, b, strict=True):
-        assert torch.equal(x.coords, y.coords) and torch.allclose(x.feats, y.feats, atol=1e-5)
+        # batched and single GEMMs round differently (features of magnitude ~10 after the Euler steps)
+        assert torch.equal(x.coords, y.coords) and torch.allclose(x.feats, y.feats, rtol=1e-4, atol=1e-4)
     assert any(not torch.equal(x.coords, y.coords) or not torch.allclose(x.feats, y.feats) for x, y in zip(a, c,
                                                                                                           strict=True))
 
