@@ -50,6 +50,17 @@ def test_another_data_option_replaces_the_source_and_keeps_the_run_settings(tmp_
     assert isinstance(hydra.utils.instantiate(cfg.data).source, MeshFolderSource)
 
 
+def test_a_picked_source_is_tested_whole_unless_told_otherwise(tmp_path, procedural_run):
+    meshes = tmp_path / "meshes"
+    meshes.mkdir()
+    cfg = evaluated(tmp_path, procedural_run, ["data=mesh_folder", f"data.source.root={meshes}"])
+    assert cfg.data.holdout is False and cfg.data.num_test is None  # a folder to evaluate: every mesh
+    cfg = evaluated(tmp_path, procedural_run, ["data=mesh_folder", f"data.source.root={meshes}", "data.num_test=3"])
+    assert cfg.data.num_test == 3
+    cfg = evaluated(tmp_path, procedural_run, [])  # the run's own source: its held-out split as trained
+    assert cfg.data.num_test == 1
+
+
 def test_a_source_option_and_its_keys_replace_the_source(tmp_path, procedural_run):
     meshes = tmp_path / "meshes"
     meshes.mkdir()

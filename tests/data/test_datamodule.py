@@ -185,6 +185,14 @@ def test_too_few_items_for_the_holdout_is_a_clear_error(cache):
         dm.setup("fit")
 
 
+def test_num_test_null_tests_every_item(cache):
+    dm = dm_for(ProceduralSource(3, seed=0), cache, holdout=False, num_test=None)
+    dm.setup("test")
+    assert len(dm.splits["test"]) == 3
+    with pytest.raises(ValueError, match=r"needs data\.holdout=false"):
+        dm_for(ProceduralSource(3, seed=0), cache, num_test=None)
+
+
 def test_failed_meshes_are_reported(tmp_path, cache):
     bad = tmp_path / "bad"
     bad.mkdir()

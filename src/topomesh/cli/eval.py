@@ -146,6 +146,18 @@ def checkpoint_eval_resolutions(cfg: DictConfig, ckpt: Path) -> list[int]:
     return [int(OmegaConf.select(train, "data.res"))]
 
 
+def test_every_item(cfg: DictConfig, overrides: list[str]) -> None:
+    """A data source picked on this command line (``data=<option>``: meshes to evaluate, not the
+    run's held-out split) is tested whole: data.holdout=false, data.num_test=null, unless either key
+    is given. A corpus keeps its own hash splits either way."""
+    groups, values = split_overrides(overrides)
+    given = {o.split("=", 1)[0].lstrip("+~") for o in values}
+    if groups & set(SOURCE_GROUPS) and not given & {"data.holdout", "data.num_test"}:
+        with open_dict(cfg):
+            cfg.data.holdout = False
+            cfg.data.num_test = None
+
+
 def eval_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     """The config that evaluating ``cfg.ckpt_path`` runs: the training run's settings applied (when
     ``use_train_config``), ``eval_resolutions`` resolved to a list of resolutions (or null), and no
@@ -154,6 +166,7 @@ def eval_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     ress = checkpoint_eval_resolutions(cfg, Path(str(cfg.ckpt_path)))
     if cfg.get("use_train_config", True):
         cfg = apply_train_config(cfg, overrides)
+    test_every_item(cfg, overrides)
     with open_dict(cfg):
         cfg.eval_resolutions = ress or None
         cfg.callbacks = None
@@ -178,6 +191,8 @@ def weights_eval_config(cfg: DictConfig, overrides: list[str], info) -> DictConf
             for k, v in values_.items():
                 if f"{section}.{k}" not in given and OmegaConf.select(cfg, section) is not None:
                     OmegaConf.update(cfg, f"{section}.{k}", v, merge=False)
+    test_every_item(cfg, overrides)
+    with open_dict(cfg):
         info.check_res(int(cfg.data.res))
         want = cfg.get("eval_resolutions")
         check_eval_resolutions(want)

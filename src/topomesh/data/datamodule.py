@@ -8,7 +8,8 @@ train / val / test and served as sparse batches (``collate.MeshBatch``).
 on first use), the hook of a progressive-resolution curriculum. Splits are deterministic: items are
 sorted by id; with ``holdout`` the last ``num_test`` items are the test set and the ``num_val``
 before them the validation set, without it (overfitting checks) val and test are the first items of
-the training set; records that carry their own ``split`` (``corpus.CorpusSource``) keep it. The
+the training set (``num_test=null``: every item is tested, as an evaluation of a folder wants); records
+that carry their own ``split`` (``corpus.CorpusSource``) keep it. The
 training order is reshuffled every epoch from ``(seed, epoch)``, and the training loader's
 checkpointed state skips the batches already trained on, so a run resumed from any step (mid-epoch
 included) sees the same batches as an uninterrupted one.
@@ -135,7 +136,8 @@ class MeshDataModule(L.LightningDataModule):
                  cache_dir: str = "cache", batch_size: int = 2, eval_batch_size: int = 1, num_workers: int = 0,
                  pin_memory: bool = False,
                  points: str = "vertices", num_points: int | None = None, samples: int = 16384,
-                 eval_points: int = 4096, num_val: int = 2, num_test: int = 2, holdout: bool = True, repeat: int = 1,
+                 eval_points: int = 4096, num_val: int = 2, num_test: int | None = 2, holdout: bool = True,
+                 repeat: int = 1,
                  seed: int = 0, prepare_workers: int = 0, progress: bool = True):
         super().__init__()
         if not isinstance(source, DataSource):
@@ -147,8 +149,10 @@ class MeshDataModule(L.LightningDataModule):
                 raise ValueError(f"data.{name} must be >= 1, got {v}")
         if limit is not None and limit < 1:
             raise ValueError(f"data.limit must be >= 1 or null, got {limit}")
-        if num_val < 0 or num_test < 0:
-            raise ValueError("data.num_val and data.num_test must be >= 0")
+        if num_val < 0 or (num_test is not None and num_test < 0):
+            raise ValueError("data.num_val and data.num_test must be >= 0 (num_test: or null, every item)")
+        if num_test is None and holdout:
+            raise ValueError("data.num_test=null (every item in the test set) needs data.holdout=false")
         self.source, self.res, self.limit, self.remesher = source, check_res(res), limit, remesher
         self.cache_dir = Path(cache_dir)
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
@@ -186,7 +190,8 @@ class MeshDataModule(L.LightningDataModule):
                 raise DataSourceError(f"{self.source.describe()}: no item in the training split")
             return {k: v or parts["train"][:1] for k, v in parts.items()}
         if not self.holdout:
-            return {"train": records, "val": records[: max(1, self.num_val)], "test": records[: max(1, self.num_test)]}
+            test = records if self.num_test is None else records[: max(1, self.num_test)]
+            return {"train": records, "val": records[: max(1, self.num_val)], "test": test}
         if n <= self.num_val + self.num_test:
             raise DataSourceError(f"{self.source.describe()}: {n} items cannot hold out num_val={self.num_val} and "
                                   f"num_test={self.num_test} and still train; lower them or set data.holdout=false")
