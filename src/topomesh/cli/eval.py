@@ -146,7 +146,7 @@ def checkpoint_eval_resolutions(cfg: DictConfig, ckpt: Path) -> list[int]:
     return [int(OmegaConf.select(train, "data.res"))]
 
 
-def test_every_item(cfg: DictConfig, overrides: list[str]) -> None:
+def score_every_item(cfg: DictConfig, overrides: list[str]) -> None:
     """A data source picked on this command line (``data=<option>``: meshes to evaluate, not the
     run's held-out split) is tested whole: data.holdout=false, data.num_test=null, unless either key
     is given. A corpus keeps its own hash splits either way."""
@@ -166,7 +166,7 @@ def eval_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     ress = checkpoint_eval_resolutions(cfg, Path(str(cfg.ckpt_path)))
     if cfg.get("use_train_config", True):
         cfg = apply_train_config(cfg, overrides)
-    test_every_item(cfg, overrides)
+    score_every_item(cfg, overrides)
     with open_dict(cfg):
         cfg.eval_resolutions = ress or None
         cfg.callbacks = None
@@ -191,7 +191,7 @@ def weights_eval_config(cfg: DictConfig, overrides: list[str], info) -> DictConf
             for k, v in values_.items():
                 if f"{section}.{k}" not in given and OmegaConf.select(cfg, section) is not None:
                     OmegaConf.update(cfg, f"{section}.{k}", v, merge=False)
-    test_every_item(cfg, overrides)
+    score_every_item(cfg, overrides)
     with open_dict(cfg):
         info.check_res(int(cfg.data.res))
         want = cfg.get("eval_resolutions")
