@@ -6,7 +6,7 @@ Every run folder under SWEEP_DIR that holds a ``metrics.json`` (written by the t
 test step) is a row. A run is named by the overrides (``.hydra/overrides.yaml``) that differ between
 the runs of the sweep (the swept parameters), e.g. ``decoder=flexi``. Writes ``sweep.md``,
 ``sweep.csv`` and ``sweep.png`` into ``--out`` (default: SWEEP_DIR); ``--mean-over seed`` also writes
-``sweep_mean.md`` / ``.csv``: each setting of the other swept overrides averaged over the seeds.
+``sweep_mean.md`` / ``.csv`` / ``.png``: each setting of the other swept overrides averaged over the seeds.
 """
 
 from __future__ import annotations
@@ -137,21 +137,25 @@ def write_csv(path: Path, varying: list[str], rows: list[dict], metrics: tuple[s
             w.writerow([r["run"], *(r[k] for k in varying), *("" if r[m] is None else r[m] for m in metrics)])
 
 
-def write_chart(path: Path, varying: list[str], rows: list[dict], metrics: tuple[str, ...], title: str) -> None:
-    """One panel per metric, one bar per run."""
+def write_chart(path: Path, varying: list[str], rows: list[dict], metrics: tuple[str, ...], title: str,
+                errors: bool = False) -> None:
+    """One panel per metric, one bar per run, labelled by the values of the varying overrides (their
+    names are in the title); ``errors``: rows of ``mean_over`` with their ± as error bars."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    labels = [" ".join(f"{k}={r[k]}" for k in varying) or r["run"] for r in rows]
-    fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics), 3.4), squeeze=False)
+    labels = [" ".join(str(r[k]) for k in varying if str(r[k])) or r["run"] for r in rows]
+    fig, axes = plt.subplots(1, len(metrics), figsize=(3.2 * len(metrics), 3.2 + 0.06 * max(map(len, labels))),
+                             squeeze=False)
     for ax, m in zip(axes[0], metrics, strict=True):
         vals = [r[m] if r[m] is not None else 0.0 for r in rows]
-        ax.bar(range(len(rows)), vals, color=[f"C{i % 10}" for i in range(len(rows))])
+        yerr = [r[f"{m} ±"] or 0.0 for r in rows] if errors else None
+        ax.bar(range(len(rows)), vals, yerr=yerr, capsize=3, color=[f"C{i % 10}" for i in range(len(rows))])
         ax.set_title(m)
-        ax.set_xticks(range(len(rows)), labels, rotation=30, ha="right", fontsize=7)
-    fig.suptitle(title)
+        ax.set_xticks(range(len(rows)), labels, rotation=35, ha="right", fontsize=7)
+    fig.suptitle(title, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
@@ -181,14 +185,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{len(rows)} runs -> {out / 'sweep.md'}, {out / 'sweep.csv'}, {out / 'sweep.png'}")
     if means is not None:
         rest, mrows = means
-        write_mean_markdown(out / "sweep_mean.md", rest, mrows, metrics,
-                            f"{title}, mean over {' '.join(args.mean_over)}")
+        mtitle = f"{title}, mean over {' '.join(args.mean_over)}"
+        write_mean_markdown(out / "sweep_mean.md", rest, mrows, metrics, mtitle)
+        write_chart(out / "sweep_mean.png", rest, mrows, metrics, mtitle, errors=True)
         cols = ["run", *rest, "n", *(c for m in metrics for c in (m, f"{m} ±"))]
         with (out / "sweep_mean.csv").open("w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=cols)
             w.writeheader()
             w.writerows({c: ("" if r[c] is None else r[c]) for c in cols} for r in mrows)
-        print(f"{len(mrows)} settings -> {out / 'sweep_mean.md'}, {out / 'sweep_mean.csv'}")
+        print(f"{len(mrows)} settings -> {out / 'sweep_mean.md'}, {out / 'sweep_mean.csv'}, {out / 'sweep_mean.png'}")
     return 0
 
 
