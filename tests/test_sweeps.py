@@ -110,6 +110,7 @@ def test_collect_sweep_mean_over_seeds(tmp_path, capsys):
     assert float(rows[0]["test/f1"]) == pytest.approx(0.32) and float(rows[0]["test/f1 ±"]) == pytest.approx(0.02)
     assert float(rows[1]["test/f1 ±"]) == 0.0
     assert "| flexi_decoupled | 2 | 0.3200 ± 0.0200 |" in (tmp_path / "sweep_mean.md").read_text()
+    assert (tmp_path / "sweep_mean.png").read_bytes()[:4] == b"\x89PNG"
     assert collect_sweep.main([str(tmp_path), "--mean-over", "lr"]) == 2  # not swept: a clear error
     assert "--mean-over lr: not a varying override" in capsys.readouterr().err
 
