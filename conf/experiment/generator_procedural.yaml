@@ -1,7 +1,7 @@
 # @package _global_
 # The shipped CPU demo generator (src/topomesh/generation/weights/generator.pt): 4 procedural families
 # (80 shapes each; hash splits 75 / 5 / 20 %) at res 32 (the resolution the shipped CPU Topo-VAE was
-# trained at; 8^3 latents) encoded by the shipped Topo-VAE, the small two-stage generator, 4,000 steps
+# trained at; 8^3 latents) encoded by the shipped Topo-VAE, the small two-stage generator, 12,000 steps
 # on one CPU core; the test samples every family against its held-out shapes. The lead's GPU run on
 # the full corpus is experiment=generator_corpus.
 #   python train.py experiment=generator_procedural
@@ -47,7 +47,7 @@ model:
     eta_min: 1.0e-5
 
 trainer:
-  max_steps: 4000
+  max_steps: 12000
   check_val_every_n_epoch: 20
   log_every_n_steps: 20
   gradient_clip_val: 1.0
