@@ -1,0 +1,23 @@
+#!/usr/bin/env bash
+# Second call of a GPU session (after the first copied .gpu-a/ to /root/gpu, the baseline checkout to
+# /root/base and the pybullet objects to /root/pb; carry .gpu-b and .gpu-meshes here): installs warp,
+# then the open issues' GPU measurements by priority, each only if its time cap still fits BUDGET
+# seconds: training-step throughput (16), generation timing (19), 128^3 / 256^3 preparation (16),
+# the 1024^3 remesh table (17). Everything lands in $OUT (job.log says what ran and its exit status).
+# Usage: BUDGET=300 OUT=$OUT bash scripts/gpu/measure_all.sh
+T0=$(date +%s)
+B=${BUDGET:-300}
+el() { echo $(( $(date +%s) - T0 )); }
+log() { echo "[$(el)s] $*" | tee -a $OUT/job.log; }
+fits() { [ $(( $(el) + $1 )) -le $B ]; }
+cat /root/gpu/warp.so.xz.00 .gpu-b/warp.so.xz.01 | xz -d > /root/gpu/warp.so; mkdir -p /root/site; tar -xJf /root/gpu/site.tar.xz -C /root/site; mv /root/gpu/warp.so /root/site/warp/bin/
+cp -r .gpu-meshes/meshes /root/meshes
+export PYTHONPATH=/root/site:$PWD/src TOPOMESH_PYBULLET_OBJECTS=/root/pb TOPOMESH_MESHES=/root/meshes TOPOMESH_CACHE_DIR=/root/cache PYTHONUNBUFFERED=1
+nvidia-smi --query-gpu=name,memory.total --format=csv > $OUT/gpu.txt
+log setup done
+fits 120 && { timeout 120 python3 scripts/bench/train.py --device cuda --res 128 --configs baseline today new new_fp32 --baseline-src /root/base --steps 10 --warmup 3 --out $OUT/train_h100_128.json > $OUT/train_bench.log 2>&1; log train bench rc=$?; }
+for i in 1 2; do fits 35 && { timeout 35 python3 -m topomesh.cli.generate /root/gen$i --num 64 --device cuda --no-render > $OUT/generate_$i.log 2>&1; log generate $i rc=$?; }; done
+cp /root/gen2/*.json $OUT/ 2>/dev/null
+fits 60 && { timeout 60 python3 scripts/prepare_corpus.py --res 128 256 --device cuda --workers 14 --override data.source.sources.cad.source.num_shapes=60 data.source.sources.pybullet.source.limit=30 data.source.sources.shared=null --out $OUT/prepare_128_256.json > $OUT/prepare_128_256.log 2>&1; log prepare 128 256 rc=$?; }
+fits 90 && { timeout 90 python3 scripts/bench/remesh.py --device cuda --res 1024 --mesh-dir /root/meshes --meshes fandisk.obj featuretype.stl plate_holes.stl --l2 --repeats 1 --no-mesh2sdf --out $OUT --name remesh_cuda_1024 --dihedral $OUT/dihedral_1024.png > $OUT/remesh_1024.log 2>&1; log remesh1024 rc=$?; }
+log end
