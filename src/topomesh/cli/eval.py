@@ -64,12 +64,17 @@ def train_config_of(ckpt: Path) -> Path | None:
     return None
 
 
+def override_key(o: str) -> str:
+    """The config key that a ``key=value`` / ``+key=...`` / ``~key`` override sets."""
+    return o.split("=", 1)[0].lstrip("+~")
+
+
 def split_overrides(overrides: list[str]) -> tuple[set[str], list[str]]:
     """(config groups picked, e.g. {"data", "experiment"}; the other overrides, as written) of Hydra's
     command-line overrides. A key is a group when ``conf/`` has a folder of that name."""
     groups, values = set(), []
     for o in overrides:
-        key = o.split("=", 1)[0].lstrip("+~").split("@", 1)[0]
+        key = override_key(o).split("@", 1)[0]
         if "." not in key and (Path(CONF_DIR) / key).is_dir():
             groups.add(key)
         else:
@@ -118,7 +123,7 @@ def apply_train_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
             if key == "data" and groups & set(SOURCE_GROUPS):
                 cfg.data.source = composed.data.source  # another kind of source: replaced, never merged
         for o in values:
-            key = o.split("=", 1)[0].lstrip("+~")
+            key = override_key(o)
             if key.split(".", 1)[0] not in TRAIN_SECTIONS:
                 continue
             if o.startswith("~"):
@@ -151,7 +156,7 @@ def score_every_item(cfg: DictConfig, overrides: list[str]) -> None:
     run's held-out split) is tested whole: data.holdout=false, data.num_test=null, unless either key
     is given. A corpus keeps its own hash splits either way."""
     groups, values = split_overrides(overrides)
-    given = {o.split("=", 1)[0].lstrip("+~") for o in values}
+    given = {override_key(o) for o in values}
     if groups & set(SOURCE_GROUPS) and not given & {"data.holdout", "data.num_test"}:
         with open_dict(cfg):
             cfg.data.holdout = False
@@ -178,7 +183,7 @@ def weights_eval_config(cfg: DictConfig, overrides: list[str], info) -> DictConf
     file's default), remesher and metric settings that came with the weights, under this command's
     ``key=value`` overrides of them; no callbacks."""
     groups, values = split_overrides(overrides)
-    given = {o.split("=", 1)[0].lstrip("+~") for o in values}
+    given = {override_key(o) for o in values}
     picked = sorted(g for g in groups if g in MODEL_GROUPS)
     if picked:
         raise ConfigError(f"{', '.join(f'{g}=...' for g in picked)}: the network comes from the weights file "
