@@ -5,9 +5,11 @@ a rerun verifies and skips).
     python scripts/prepare_corpus.py --res 32 64 --workers 2                  # this CPU
     python scripts/prepare_corpus.py --res 128 256 --device cuda --workers 8  # one GPU
     python scripts/prepare_corpus.py --res 64 --override data.source.sources.cad.source.num_shapes=200
+    python scripts/prepare_corpus.py --res 64 --experiment corpus_vae_cpu_64  # what that run will read
 
 Items go to the usual cache (``paths.cache_dir``), so ``python train.py data=corpus`` finds them
-prepared. Writes the figures as JSON with ``--out``.
+prepared. The cache is keyed by the data settings (samples per item, remesher, sources), so prepare
+with the ``--experiment`` the run will use, or its items are prepared a second time. Writes the figures as JSON with ``--out``.
 """
 
 from __future__ import annotations
@@ -21,25 +23,33 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 
 
+def compose_config(experiment: str | None, overrides: list[str]):
+    """conf/train.yaml with ``data=corpus`` (or the experiment's data), as the training run composes it."""
+    from hydra import compose, initialize_config_dir
+
+    from topomesh.cli.common import CONF_DIR
+
+    head = [f"experiment={experiment}"] if experiment else ["data=corpus"]
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose(config_name="train", overrides=[*head, f"paths.root_dir={REPO}", *overrides])
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--res", type=int, nargs="+", default=[32, 64])
     ap.add_argument("--device", default="cpu", help="the remesher's device (cpu or cuda)")
     ap.add_argument("--workers", type=int, default=2, help="preparation processes (0: in this process)")
+    ap.add_argument("--experiment", default=None, help="the experiment the training run will use")
     ap.add_argument("--override", nargs="*", default=[], help="Hydra overrides of conf/train.yaml")
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
 
-    from hydra import compose, initialize_config_dir
     from hydra.utils import instantiate
 
-    from topomesh.cli.common import CONF_DIR
     from topomesh.data import manifest as mf
 
-    overrides = ["data=corpus", f"paths.root_dir={REPO}", f"remesher.device={a.device}",
-                 f"data.prepare_workers={a.workers}", *a.override]
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        cfg = compose(config_name="train", overrides=overrides)
+    cfg = compose_config(a.experiment, [f"remesher.device={a.device}", f"data.prepare_workers={a.workers}",
+                                        *a.override])
     dm = instantiate(cfg.data)
     rows = []
     for res in a.res:

@@ -20,7 +20,7 @@ fi
 if [ -n "$prep_res" ]; then
   # shellcheck disable=SC2086
   python3 "$here/scripts/prepare_corpus.py" --res $prep_res --device cuda --workers "${PREP_WORKERS:-12}" \
-    --out "$run/prepare.json" --override "$@"
+    --out "$run/prepare.json" --experiment corpus_vae --override "$@"
 fi
 resume=()
 [ -f "$run/checkpoints/last.ckpt" ] && resume=(ckpt_path=last)

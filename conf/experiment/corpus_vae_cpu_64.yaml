@@ -1,0 +1,19 @@
+# @package _global_
+# The CPU fallback's 64^3 stage (no GPU to be had): the shipped CPU Topo-VAE (800 steps at 32^3 on the
+# L-inf envelope) fine-tuned on the true-surface ground truth (issue 17's default) of the same
+# 1,000-item corpus at a fixed 64^3, the resolution it decodes at by default. About 3.4 s a step at
+# batch 8 on two CPU threads. A new run (resumable with hydra.run.dir=<run> ckpt_path=last):
+#   python scripts/prepare_corpus.py --res 64 --experiment corpus_vae_cpu_64   # optional, 2 workers
+#   python train.py experiment=corpus_vae_cpu_64
+defaults:
+  - corpus_vae_cpu_finetune
+
+task_name: corpus_vae_cpu_64
+
+data:
+  res: 64
+
+trainer:
+  max_steps: 1000
+  check_val_every_n_epoch: 3
+  limit_val_batches: 4
