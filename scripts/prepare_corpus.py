@@ -9,7 +9,8 @@ a rerun verifies and skips).
 
 Items go to the usual cache (``paths.cache_dir``), so ``python train.py data=corpus`` finds them
 prepared. The cache is keyed by the data settings (samples per item, remesher, sources), so prepare
-with the ``--experiment`` the run will use, or its items are prepared a second time. Writes the figures as JSON with ``--out``.
+with the ``--experiment`` the run will use, or its items are prepared a second time. Writes the
+figures as JSON with ``--out``.
 """
 
 from __future__ import annotations
