@@ -82,10 +82,12 @@ def model_card(info: WeightsInfo, size: int | None = None) -> str:
     refs = p.get("reference") or []
     out += ["## Reference reconstructions", ""]
     if refs:
+        # an envelope ground truth sits eps voxels outside the input; a true-surface one lies on it
+        offset = ("the remesher's envelope offset of eps voxels" if info.remesher.get("surface") == "envelope"
+                  else "the remesher's grid-scale error")
         out += ["Measured by the export on the weights as stored, against the input mesh and against the "
-                "remeshed input (the network's own error; the first also holds the remesher's envelope offset "
-                "of eps voxels). `tests/pretrained` recomputes them and fails more than 0.05 F1 (against the input) "
-                "below.", ""]
+                f"remeshed input (the network's own error; the first also holds {offset}). `tests/pretrained` "
+                "recomputes them and fails more than 0.05 F1 (against the input) below.", ""]
         rows = [{"mesh": r["mesh"], "res": r["res"], "against": against, **(r.get(key) or {})}
                 for r in refs for against, key in (("input", "metrics"), ("remeshed", "metrics_remeshed"))]
         out += [*_table(rows, ("mesh", "res", "against", *METRIC_COLUMNS)), ""]
