@@ -9,7 +9,7 @@ defaults:
   - corpus_vae_cpu
 
 task_name: corpus_vae_cpu_finetune
-init_weights: shipped   # src/topomesh/pretrained/weights/topovae.pt
+init_weights: shipped   # the topovae.pt shipped now; corpus_vae_cpu_64.yaml says how to start from the 800-step one
 
 model:
   optimizer:
