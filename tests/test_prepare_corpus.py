@@ -23,8 +23,8 @@ def _identity(cfg, res):
 
 
 @pytest.mark.parametrize("experiment", ["corpus_vae_cpu_64", "corpus_vae"])
-def test_prepared_with_the_experiment_is_what_its_run_reads(experiment, tmp_path):
-    over = [f"paths.cache_dir={tmp_path}"]
+def test_prepared_with_the_experiment_is_what_its_run_reads(experiment, tmp_path, shared_meshes):
+    over = [f"paths.cache_dir={tmp_path}", f"paths.meshes_dir={shared_meshes}"]  # the corpus' held-out source
     with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
         run = compose(config_name="train", overrides=[f"experiment={experiment}", f"paths.root_dir={REPO}", *over])
     ahead = prepare_corpus.compose_config(experiment, [*over, "data.prepare_workers=2"])
