@@ -196,14 +196,13 @@ def weights_eval_config(cfg: DictConfig, overrides: list[str], info) -> DictConf
             for k, v in values_.items():
                 if f"{section}.{k}" not in given and OmegaConf.select(cfg, section) is not None:
                     OmegaConf.update(cfg, f"{section}.{k}", v, merge=False)
-    score_every_item(cfg, overrides)
-    with open_dict(cfg):
         info.check_res(int(cfg.data.res))
         want = cfg.get("eval_resolutions")
         check_eval_resolutions(want)
         ress = info.resolutions if want == "trained" else [info.check_res(r) for r in want or []]
         cfg.eval_resolutions = ress or None
         cfg.callbacks = None
+    score_every_item(cfg, overrides)
     return cfg
 
 
