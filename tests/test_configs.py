@@ -148,7 +148,8 @@ def test_trainer_options_instantiate(tmp_path, trainer):
 
 GPU_EXPERIMENTS = {"overfit", "corpus_vae"}  # paper-scale runs (Table 3, the shipped model); the others: CPU
 # an hour or minutes a variant
-LONG_CPU_EXPERIMENTS = {"corpus_vae_cpu", "corpus_vae_cpu_finetune", "corpus_vae_cpu_64", "ablation_cpu"}
+LONG_CPU_EXPERIMENTS = {"corpus_vae_cpu", "corpus_vae_cpu_finetune", "corpus_vae_cpu_64", "corpus_vae_cpu_128",
+                        "ablation_cpu"}
 
 
 def meshes_override(tmp_path: Path, request, experiment: str) -> list[str]:

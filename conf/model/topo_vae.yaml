@@ -27,3 +27,4 @@ seed: ${seed}
 sparse_conv_impl: gather_gemm   # or per_offset: one gather / matmul / scatter per kernel offset (the earlier path)
 batched_extraction: true        # decode and score all grids of a batch at once, tiled into one grid
 compile: false                  # torch.compile the dense MLPs (slow first steps; meant for GPUs)
+frozen: []                      # network parts kept fixed, e.g. [encoder, latent]: a decoder-only fine-tune

@@ -96,3 +96,40 @@ def test_resume_with_another_schedule_is_refused():
     pr = ProgressiveResolution(STAGES)
     with pytest.raises(ValueError, match="same schedule"):
         pr.load_state_dict({"stages": [[0, 16], [3, 32]]})
+    with pytest.raises(ValueError, match=r"replay \[16\] every 2 steps"):
+        pr.load_state_dict({"stages": STAGES, "replay": [16], "replay_every": 2})
+    pr.load_state_dict({"stages": STAGES})  # a checkpoint from before replay: none
+
+
+def test_replay_takes_every_kth_step_at_the_replay_resolutions_in_turn():
+    pr = ProgressiveResolution([[0, 64]], replay=[32, 16], replay_every=3)
+    assert [pr.res_at(s) for s in range(9)] == [64, 64, 32, 64, 64, 16, 64, 64, 32]
+    assert pr.resolutions == [64, 32, 16]
+    with pytest.raises(ValueError, match="replay_every must be at least 2"):
+        ProgressiveResolution([[0, 64]], replay=[32])
+    with pytest.raises(ValueError, match="power of two"):
+        ProgressiveResolution([[0, 64]], replay=[24], replay_every=2)
+
+
+class ValRes(L.Callback):
+    """The resolution of every validation batch."""
+
+    def __init__(self):
+        self.seen = []
+
+    def on_validation_batch_start(self, trainer, pl_module, batch, batch_idx, dataloader_idx=0):
+        self.seen.append(batch.res)
+
+
+def test_replay_steps_train_and_decode_at_the_replay_resolution(tmp_path, cache_dir):
+    model = tiny_model()
+    _spy_decoded_res(model)
+    rec, dec, val = _recorder(), DecodedRes(), ValRes()
+    # validation after step 1 (a replay step at 16) and step 3 runs at the stage's 32
+    trainer(tmp_path, [ProgressiveResolution([[0, 32]], replay=[16], replay_every=2), rec, dec, val], max_steps=5,
+            limit_val_batches=1, val_check_interval=2, check_val_every_n_epoch=None,
+            num_sanity_val_steps=0).fit(model, datamodule=datamodule(cache_dir, res=32))
+    want = [32, 16, 32, 16, 32]
+    assert [rec.seen[s] for s in range(5)] == [(r, r, r) for r in want]
+    assert [dec.seen[s] for s in range(5)] == want
+    assert val.seen == [32, 32]

@@ -21,6 +21,7 @@ from topomesh.generation.latent_cache import (
     encode_items,
     item_path,
     latent_cache_dir,
+    latent_space_digest,
     read_item,
     vae_digest,
 )
@@ -54,7 +55,7 @@ def test_items_are_encoded_once_and_resume(tmp_path, vae, prepared):
     model, _ = vae
     root, records = prepared
     settings = EncodeSettings(points="samples", ref_points=256)
-    ident = cache_identity(vae_digest(model), root, settings)
+    ident = cache_identity(latent_space_digest(model), root, settings)
     folder = latent_cache_dir(tmp_path, ident)
     stats = encode_items(model, root, records, folder, settings, identity=ident, batch_size=3, progress=False)
     assert stats == {"encoded": 4, "skipped": 0, "total": 4}
@@ -88,19 +89,23 @@ def test_cached_latents_are_the_vaes_encoding(tmp_path, vae, prepared):
         assert torch.allclose(it["feats"], out.latent.mean, atol=1e-5)
 
 
-def test_the_cache_is_keyed_by_the_vae_and_the_settings(vae, prepared, tmp_path):
+def test_the_cache_is_keyed_by_the_vae_latent_side_and_the_settings(vae, prepared, tmp_path):
     model, _ = vae
     root, _ = prepared
-    sha = vae_digest(model)
+    sha = latent_space_digest(model)
     base = latent_cache_dir(tmp_path, cache_identity(sha, root, EncodeSettings()))
     assert base == latent_cache_dir(tmp_path, cache_identity(sha, root, EncodeSettings()))
     assert base != latent_cache_dir(tmp_path, cache_identity(sha, root, EncodeSettings(ref_points=100)))
     assert base != latent_cache_dir(tmp_path, cache_identity(sha, root, EncodeSettings(points="vertices")))
     other = load_autoencoder()[0]
     with torch.no_grad():
-        next(other.parameters()).add_(1e-3)
-    assert vae_digest(other) != sha
-    assert base != latent_cache_dir(tmp_path, cache_identity(vae_digest(other), root, EncodeSettings()))
+        next(other.encoder.parameters()).add_(1e-3)
+    assert latent_space_digest(other) != sha
+    assert base != latent_cache_dir(tmp_path, cache_identity(latent_space_digest(other), root, EncodeSettings()))
+    finetuned = load_autoencoder()[0]  # a decoder-only change keeps the latents, so the cache
+    with torch.no_grad():
+        next(finetuned.decoder.parameters()).add_(1e-3)
+    assert vae_digest(finetuned) != vae_digest(model) and latent_space_digest(finetuned) == sha
     assert base.name.startswith(sha[:12]) and f"-r{RES}-" in base.name
 
 
@@ -115,6 +120,7 @@ def test_the_latent_data_module_serves_labelled_batches(cache_dir, vae, tmp_path
     assert kw["latent_res"] == RES // 4 and kw["res"] == RES
     assert len(kw["latent_mean"]) == 8 and all(s > 0 for s in kw["latent_std"])
     assert kw["vae"]["state_sha256"] == vae_digest(vae[0])
+    assert kw["vae"]["latent_sha256"] == latent_space_digest(vae[0])
     feats = torch.cat([it["feats"] for it in dm.splits["train"].items])
     assert torch.allclose(torch.tensor(kw["latent_mean"]), feats.mean(0).double().float(), atol=1e-5)
     batch = next(iter(dm.train_dataloader()))

@@ -3,6 +3,7 @@ unsafe files, the VAE check; the shipped generator loads and samples watertight 
 
 from __future__ import annotations
 
+import copy
 import io
 
 import pytest
@@ -12,7 +13,7 @@ from tests.helpers import assert_valid_mesh
 from tests.pretrained.unsafe import RAN, Payload
 from topomesh.generation.decode import decode_latents
 from topomesh.generation.generator import LatentGenerator
-from topomesh.generation.latent_cache import vae_digest
+from topomesh.generation.latent_cache import latent_space_mismatch, vae_digest, vae_identity
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import StructureFlow
 from topomesh.generation.weights import (
@@ -84,12 +85,35 @@ def test_bad_files_are_refused(tmp_path):
         load_generator(tmp_path / "short.pt")
 
 
-def test_another_vae_is_refused(tmp_path):
-    save_generator(tmp_path / "g.pt", small_generator(), VAE_ID)
+def _nudged(vae, part: str):
+    """A copy of ``vae`` with one parameter of ``part`` (encoder, latent, decoder) changed."""
+    other = copy.deepcopy(vae)
+    with torch.no_grad():
+        next(getattr(other, part).parameters()).add_(1e-3)
+    return other
+
+
+def test_another_vae_is_refused_and_a_decoder_only_fine_tune_accepted(tmp_path):
+    vae, _ = load_autoencoder()
+    ident = vae_identity(vae, "runs/vae.pt")
+    save_generator(tmp_path / "g.pt", small_generator(), {"state_sha256": ident["state_sha256"],
+                                                           "latent_sha256": ident["latent_sha256"], "file": "vae.pt"})
     _, info = load_generator(tmp_path / "g.pt")
-    check_vae(info, VAE_ID["state_sha256"], "vae.pt")
-    with pytest.raises(ValueError, match=r"trained on the latents of VAE abababababab \(vae\.pt\)"):
-        check_vae(info, "cd" * 32, "other.pt")
+    check_vae(info, vae, "vae.pt")
+    check_vae(info, _nudged(vae, "decoder"), "finetuned.pt")  # same latent space
+    for part in ("encoder", "latent"):
+        with pytest.raises(ValueError, match=rf"trained on the latents of VAE {vae_digest(vae)[:12]} \(vae\.pt\), "
+                                             r"but other\.pt has latent sha256"):
+            check_vae(info, _nudged(vae, part), "other.pt")
+
+
+def test_a_generator_file_without_latent_sha256_accepts_only_the_exact_vae(tmp_path):
+    vae, _ = load_autoencoder()
+    save_generator(tmp_path / "g.pt", small_generator(), {"state_sha256": vae_digest(vae), "file": "vae.pt"})
+    _, info = load_generator(tmp_path / "g.pt")
+    check_vae(info, vae, "vae.pt")
+    with pytest.raises(ValueError, match=r"but finetuned\.pt has state sha256"):
+        check_vae(info, _nudged(vae, "decoder"), "finetuned.pt")
 
 
 @pytest.fixture(scope="module")
@@ -98,10 +122,10 @@ def shipped():
         pytest.fail(f"the shipped generator {DEFAULT_GENERATOR} is missing")
     gen, info = load_generator()
     vae, _ = load_autoencoder()
-    sha = vae_digest(vae)
-    if sha != info.vae_sha256:
-        pytest.fail(f"the shipped generator was trained on VAE {info.vae_sha256[:12]}, the shipped VAE is "
-                    f"{sha[:12]}: retrain it (python train.py experiment=generator_procedural, then "
+    bad = latent_space_mismatch(info.config["vae"], vae)
+    if bad:
+        pytest.fail(f"the shipped generator was trained on the latents of VAE {info.vae_sha256[:12]}, the shipped "
+                    f"VAE has {bad}: retrain it (python train.py experiment=generator_procedural, then "
                     f"python -m topomesh.cli.export_generator <run> {DEFAULT_GENERATOR})")
     return gen, info, vae
 

@@ -123,6 +123,27 @@ def test_configure_optimizers_uses_the_partials():
         bare.configure_optimizers()
 
 
+def test_a_decoder_only_fine_tune_changes_the_decoder_alone(batch):
+    model = tiny(frozen=["encoder", "latent"]).train()
+    opt = model.configure_optimizers()
+    trained = {id(p) for g in opt.param_groups for p in g["params"]}
+    assert trained == {id(p) for p in model.net.decoder.parameters()}
+    before = {k: v.clone() for k, v in model.net.state_dict().items()}
+    model.training_step(batch, 0).backward()
+    assert all(p.grad is None for p in model.net.encoder.parameters())
+    opt.step()
+    after = model.net.state_dict()
+    changed = {k.split(".")[0] for k in before if not torch.equal(before[k], after[k])}
+    assert changed == {"decoder"}
+
+
+def test_frozen_names_real_parts_and_leaves_something_to_train():
+    with pytest.raises(ValueError, match=r"unknown network parts \['encodr'\]"):
+        tiny(frozen=["encodr"])
+    with pytest.raises(ValueError, match="nothing would train"):
+        tiny(frozen=["encoder", "latent", "decoder"])
+
+
 def test_padding_repeats_are_left_out_of_an_eval_batch(batch):
     """A DDP padding repeat sharing an eval batch with a real item changes neither the loss nor the
     metrics: the same as the batch of the real item alone."""

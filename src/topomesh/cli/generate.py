@@ -76,7 +76,6 @@ def main(argv=None) -> int:
     from topomesh.generation.decode import decode_latents
     from topomesh.generation.evaluate import render_grid
     from topomesh.generation.generator import UnknownClassError
-    from topomesh.generation.latent_cache import vae_digest
     from topomesh.generation.metrics import is_watertight
     from topomesh.generation.weights import check_vae, load_generator
     from topomesh.lit.artifacts import save_obj
@@ -103,7 +102,7 @@ def main(argv=None) -> int:
         return _fail(str(exc))
     try:
         vae, vinfo = load_autoencoder(args.vae, dev)
-        check_vae(info, vae_digest(vae), vinfo.path)
+        check_vae(info, vae, vinfo.path)
     except WeightsError as exc:
         return _fail(f"bad VAE weights: {exc}")
     except ValueError as exc:

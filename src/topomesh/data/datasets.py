@@ -70,7 +70,9 @@ class MeshDataset(Dataset):
         """Switch to other items (e.g. the same shapes at another resolution); DataLoaders built on
         this data set see them at their next iteration."""
         self.root, self.records = Path(root), list(records)
-        self._memo: dict[int, MeshSample] = {}
+        # one memo per item set, kept across switches (replayed resolutions come back every few steps)
+        memos = self.__dict__.setdefault("_memos", {})
+        self._memo: dict[int, MeshSample] = memos.setdefault((str(self.root), tuple(str(r["id"]) for r in records)), {})
 
     def __len__(self) -> int:
         return len(self.records) * self.repeat

@@ -36,7 +36,7 @@ from topomesh.generation.latent_cache import (
     encode_items,
     latent_cache_dir,
     read_item,
-    vae_digest,
+    vae_identity,
 )
 from topomesh.utils.resolution import check_resolution
 
@@ -151,7 +151,7 @@ class LatentDataModule(L.LightningDataModule):
         self.splits: dict[str, LatentDataset] = {}
         self.folders: dict[int, Path] = {}
         self._vae = None
-        self._vae_sha: str | None = None
+        self._vae_id: dict | None = None
         self._parts: dict[int, dict[str, list[dict]]] = {}
 
     # -- the VAE and the cache ---------------------------------------------------------------------
@@ -166,13 +166,13 @@ class LatentDataModule(L.LightningDataModule):
             from topomesh.pretrained.weights import load_autoencoder
 
             self._vae = load_autoencoder(self.vae_path, self.device)
-            self._vae_sha = vae_digest(self._vae[0])
+            self._vae_id = vae_identity(self._vae[0], self._vae[1].path)
         return self._vae
 
     @property
     def vae_sha256(self) -> str:
         self.vae()
-        return self._vae_sha
+        return self._vae_id["state_sha256"]
 
     def encode_settings(self) -> EncodeSettings:
         m = self.meshes
@@ -194,7 +194,8 @@ class LatentDataModule(L.LightningDataModule):
             root, parts = self._split_records(res)
             vae, _ = self.vae()
             settings = self.encode_settings()
-            identity = cache_identity(self.vae_sha256, root, settings)
+            self.vae()
+            identity = cache_identity(self._vae_id["latent_sha256"], root, settings)
             folder = latent_cache_dir(self.cache_dir, identity)
             unique = list({str(r["id"]): r for recs in parts.values() for r in recs}.values())
             encode_items(vae, root, unique, folder, settings, identity=identity, batch_size=self.encode_batch_size,
@@ -241,14 +242,14 @@ class LatentDataModule(L.LightningDataModule):
 
     def model_kwargs(self) -> dict:
         """What the generator module needs from the data: classes, latent width, statistics and
-        resolutions, and the VAE's identity (its file and state sha256)."""
+        resolutions, and the VAE's identity (``latent_cache.vae_identity``)."""
         train = self._split("train")
         first = train.items[0]
         mean, std = self.latent_stats()
-        _, info = self.vae()
+        self.vae()
         return {"classes": list(self.classes), "latent_channels": int(first["feats"].shape[1]),
                 "latent_mean": mean, "latent_std": std, "latent_res": int(first["latent_res"]),
-                "res": int(first["res"]), "vae": {"path": str(info.path), "state_sha256": self.vae_sha256}}
+                "res": int(first["res"]), "vae": dict(self._vae_id)}
 
     def train_batch(self, ids) -> LatentBatch:
         """The training items ``ids`` collated at the current resolution (the curriculum's reload)."""

@@ -1,6 +1,6 @@
 """The latent cache: a prepared data set encoded once by a Topo-VAE, the generator's training data.
 
-    folder = latent_cache_dir(cache_dir, vae_sha, identity)
+    folder = latent_cache_dir(cache_dir, cache_identity(latent_space_digest(vae), prepared_root, settings))
     encode_items(vae, prepared_root, records, folder, EncodeSettings(points="samples"), progress=True)
     item = read_item(folder, "cad/0012_spur_gear")
 
@@ -12,9 +12,9 @@ surface's sharp-edge fraction.
 
 Items are written one file each, atomically (``torch.save`` of plain tensors, read back with
 ``weights_only=True``), so an interrupted run resumes where it stopped: items whose file exists
-are skipped. The folder is keyed by the VAE's weights (the sha256 of its state) and every setting
-that changes the latents or the references (the prepared folder's settings, the encoder input, the
-reference point count); ``settings.json`` in it records them.
+are skipped. The folder is keyed by the VAE's latent side (the sha256 of its encoder's and latent
+head's state) and every setting that changes the latents or the references (the prepared folder's
+settings, the encoder input, the reference point count); ``settings.json`` in it records them.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -58,10 +58,41 @@ class EncodeSettings:
         return asdict(self)
 
 
+LATENT_SIDE = ("encoder.", "latent.")  # the state entries that make the latents
+
+
+def _digest(vae: MeshAutoencoder, prefixes: tuple[str, ...] = ("",)) -> str:
+    return state_digest({k: v.float() if v.is_floating_point() else v for k, v in vae.state_dict().items()
+                         if k.startswith(prefixes)})
+
+
 def vae_digest(vae: MeshAutoencoder) -> str:
     """sha256 of the VAE's state (names, dtypes, shapes, bytes): the same for a weights file and the
     checkpoint it was exported from in float32, and unchanged by provenance updates of the file."""
-    return state_digest({k: v.float() if v.is_floating_point() else v for k, v in vae.state_dict().items()})
+    return _digest(vae)
+
+
+def latent_space_digest(vae: MeshAutoencoder) -> str:
+    """sha256 of the encoder's and latent head's state only: the identity of the latent space. A
+    decoder-only fine-tune (``model.frozen=[encoder,latent]``) keeps it, so the generators and latent
+    caches of the VAE it started from still fit."""
+    return _digest(vae, LATENT_SIDE)
+
+
+def vae_identity(vae: MeshAutoencoder, path) -> dict:
+    """{"path", "state_sha256", "latent_sha256"}: which VAE made a generator's latents."""
+    return {"path": str(path), "state_sha256": vae_digest(vae), "latent_sha256": latent_space_digest(vae)}
+
+
+def latent_space_mismatch(identity: Mapping, vae: MeshAutoencoder) -> str | None:
+    """None if ``vae`` makes the latents of the VAE ``identity`` names (``vae_identity``; a
+    generator's ``config["vae"]``), else the short sha256 that differs. Identities with a
+    ``latent_sha256`` match on it; older ones only on the whole state."""
+    key, digest = (("latent_sha256", latent_space_digest) if identity.get("latent_sha256")
+                   else ("state_sha256", vae_digest))
+    want = str(identity.get(key) or "")
+    got = digest(vae)
+    return None if not want or got == want else f"{key[:-7]} sha256 {got[:12]}, not {want[:12]}"
 
 
 def item_label(record: dict) -> str | None:
@@ -75,7 +106,8 @@ def item_label(record: dict) -> str | None:
 
 
 def cache_identity(vae_sha: str, prepared_root: Path, settings: EncodeSettings) -> dict:
-    """What keys a latent cache folder (``settings.json``): the VAE, the prepared data, the encoding."""
+    """What keys a latent cache folder (``settings.json``): the VAE (``vae_sha``: its
+    ``latent_space_digest``, all that the latents depend on), the prepared data, the encoding."""
     settings_file = Path(prepared_root) / mf.SETTINGS
     prep = json.loads(settings_file.read_text()) if settings_file.is_file() else {}
     return {"format": FORMAT, "format_version": FORMAT_VERSION, "vae_sha256": vae_sha, "prepared": prep,

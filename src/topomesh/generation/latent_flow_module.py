@@ -132,15 +132,14 @@ class LatentFlowModule(L.LightningModule):
     def vae(self):
         """The VAE the latents came from (loaded once, on this module's device), checked by its sha256."""
         if self._vae is None:
-            from topomesh.generation.latent_cache import vae_digest
+            from topomesh.generation.latent_cache import latent_space_mismatch
             from topomesh.pretrained.weights import load_autoencoder
 
             path = self.vae_identity.get("path")
             model, _ = load_autoencoder(path, self.device)
-            want = self.vae_identity.get("state_sha256")
-            if want and vae_digest(model) != want:
-                raise ValueError(f"the VAE at {path} is not the one whose latents this generator learnt "
-                                 f"(state sha256 {want[:12]})")
+            bad = latent_space_mismatch(self.vae_identity, model)
+            if bad:
+                raise ValueError(f"the VAE at {path} is not the one whose latents this generator learnt ({bad})")
             self._vae = model
         return self._vae
 
@@ -195,6 +194,8 @@ class LatentFlowModule(L.LightningModule):
             spec["res"], spec["latent_res"] = self._trained_res
         vae = {"state_sha256": str(self.vae_identity.get("state_sha256", "")),
                "file": Path(str(self.vae_identity.get("path", ""))).name}
+        if self.vae_identity.get("latent_sha256"):
+            vae["latent_sha256"] = str(self.vae_identity["latent_sha256"])
         return {"generator": spec, "vae": vae}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:

@@ -44,7 +44,10 @@ def model_card(info: GeneratorInfo, size: int | None = None) -> str:
             "guidance through the extra 'no class' label", "",
             "## VAE", "",
             f"Samples the latent space of the Topo-VAE with state sha256 `{info.vae_sha256}` "
-            f"(file `{info.vae_file}`); `topomesh-generate` refuses another VAE.", ""]
+            f"(file `{info.vae_file}`)" + (f", latent side (encoder and latent head) sha256 `{info.latent_sha256}`; "
+                                           "`topomesh-generate` accepts that VAE and decoder-only fine-tunes of it "
+                                           "and refuses any other." if info.latent_sha256 else
+                                           "; `topomesh-generate` refuses another VAE."), ""]
     train = dict(p.get("training", {}))
     if train:
         out += ["## Training", ""]

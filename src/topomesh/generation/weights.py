@@ -7,11 +7,13 @@ checksum and plain-value helpers it uses).
      "state_dict": {name: tensor},        # LatentGenerator.state_dict()
      "state_sha256": hex,                 # corruption check
      "config": {"generator": LatentGenerator.spec(),           # networks, classes, latent statistics
-                "vae": {"state_sha256": hex, "file": name}},   # the VAE whose latents it learnt
+                "vae": {"state_sha256": hex, "latent_sha256": hex, "file": name}},  # the VAE whose latents it learnt
      "provenance": {...}}
 
 The generator samples latents of one VAE: ``config["vae"]["state_sha256"]`` is that VAE's
-``latent_cache.vae_digest``, and ``check_vae`` refuses another one.
+``latent_cache.vae_digest`` and ``latent_sha256`` its ``latent_space_digest`` (encoder and latent head).
+``check_vae`` refuses a VAE of another latent space; a decoder-only fine-tune of that VAE passes.
+Files without ``latent_sha256`` accept only the exact VAE.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 import torch
 
 from topomesh.generation.generator import LatentGenerator, build_generator
+from topomesh.generation.latent_cache import latent_space_mismatch
 from topomesh.pretrained.spec import SpecError, check_plain
 from topomesh.pretrained.weights import (
     WeightsError,
@@ -59,6 +62,10 @@ class GeneratorInfo:
     @property
     def vae_sha256(self) -> str:
         return str(self.config["vae"]["state_sha256"])
+
+    @property
+    def latent_sha256(self) -> str:
+        return str(self.config["vae"].get("latent_sha256", ""))
 
     @property
     def vae_file(self) -> str:
@@ -167,9 +174,10 @@ def checkpoint_generator(path) -> tuple[LatentGenerator, dict, dict]:
     return generator_from_state(config["generator"], state, p), config, checkpoint_meta(ckpt)
 
 
-def check_vae(info: GeneratorInfo, vae_sha256: str, vae_path) -> None:
-    """ValueError unless the VAE (state sha256 ``vae_sha256``) is the one the generator was trained on."""
-    if vae_sha256 != info.vae_sha256:
+def check_vae(info: GeneratorInfo, vae, vae_path) -> None:
+    """ValueError unless the VAE model ``vae`` makes the latents the generator was trained on (module docstring)."""
+    bad = latent_space_mismatch(info.config["vae"], vae)
+    if bad:
         raise ValueError(f"the generator {info.path.name} was trained on the latents of VAE "
-                         f"{info.vae_sha256[:12]} ({info.vae_file or 'unnamed'}), but {vae_path} is VAE "
-                         f"{vae_sha256[:12]}: pass the matching --vae, or retrain the generator on this VAE's latents")
+                         f"{info.vae_sha256[:12]} ({info.vae_file or 'unnamed'}), but {vae_path} has {bad}: "
+                         "pass the matching --vae, or retrain the generator on this VAE's latents")

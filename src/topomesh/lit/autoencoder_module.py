@@ -25,7 +25,7 @@ same in an uninterrupted and in a resumed run.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import lightning as L
@@ -41,8 +41,22 @@ from topomesh.models.compile import compile_dense_parts
 from topomesh.models.sparse.conv import set_sparse_conv_impl
 from topomesh.render import png_bytes
 
+NETWORK_PARTS = ("encoder", "latent", "decoder")
 LOGGED_METRICS = ("cd", "cd_l2", "f1", "f1_sharp", "anc", "precision", "recall", "accuracy", "completeness",
                   "num_meshes")  # num_meshes: how many meshes the means are over (all ranks)
+
+
+def freeze_parts(net: MeshAutoencoder, parts: Sequence[str]) -> tuple[str, ...]:
+    """Stop the gradients of the named parts of ``net`` (``NETWORK_PARTS``); returns them as a tuple."""
+    parts = tuple(str(p) for p in (parts or ()))
+    bad = [p for p in parts if p not in NETWORK_PARTS]
+    if bad:
+        raise ValueError(f"frozen: unknown network parts {bad}; choose from {list(NETWORK_PARTS)}")
+    if set(parts) == set(NETWORK_PARTS):
+        raise ValueError("frozen: every network part is frozen; nothing would train")
+    for p in parts:
+        getattr(net, p).requires_grad_(False)
+    return parts
 
 
 class TopoVAE(L.LightningModule):
@@ -61,6 +75,9 @@ class TopoVAE(L.LightningModule):
         batched_extraction: decode and score all grids of a batch at once (``models.tiling``) instead
             of one by one (where the loss has a tiled form: ``TopoMeshLoss.supports_tiled``).
         compile: ``torch.compile`` the dense MLPs (``models.compile``; first steps are slow).
+        frozen: network parts kept fixed (``"encoder"``, ``"latent"``, ``"decoder"``): left out of the
+            optimizer and of autograd. Freezing encoder and latent fine-tunes the decoder alone and keeps
+            the latent space, so a generator trained on the latents still fits (``vae_latent_digest``).
     Mixed precision comes from the trainer (``trainer.precision=bf16-mixed``): autocast then covers
     the network, while the decoder's mesh extraction and the losses run in float32.
     """
@@ -70,7 +87,7 @@ class TopoVAE(L.LightningModule):
                  scheduler_interval: str = "step", teacher_forcing_ratio: float = 1.0, gt_pruning: bool = True,
                  gt_band: int = 0, metrics: Mapping | None = None, num_renders: int = 2, render_size: int = 256,
                  export_glb: bool = True, seed: int = 0, sparse_conv_impl: str = "gather_gemm",
-                 batched_extraction: bool = True, compile: bool = False):
+                 batched_extraction: bool = True, compile: bool = False, frozen: Sequence[str] = ()):
         super().__init__()
         # plain containers only, so that checkpoints load with torch.load(weights_only=True)
         metrics = {str(k): v for k, v in dict(metrics or {}).items()}
@@ -79,6 +96,7 @@ class TopoVAE(L.LightningModule):
         if scheduler_interval not in ("step", "epoch"):
             raise ValueError(f"scheduler_interval must be 'step' or 'epoch', got {scheduler_interval!r}")
         self.net = MeshAutoencoder(encoder, latent, decoder)
+        self.frozen = freeze_parts(self.net, frozen)
         self.loss = loss if loss is not None else TopoMeshLoss()
         set_sparse_conv_impl(self.net, sparse_conv_impl)
         # a loss scored per shape (the render ablation) would only extract every batch twice
@@ -212,11 +230,11 @@ class TopoVAE(L.LightningModule):
     def configure_optimizers(self):
         if self.optimizer_factory is None:
             raise ValueError("TopoVAE needs an optimizer factory (e.g. functools.partial(torch.optim.AdamW, lr=1e-4))")
-        opt = self.optimizer_factory(params=self.parameters())
+        opt = self.optimizer_factory(params=[p for p in self.parameters() if p.requires_grad])
         if self.scheduler_factory is None:
             return opt
         return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer=opt),
                                                    "interval": self.scheduler_interval}}
 
 
-__all__ = ["LOGGED_METRICS", "METRIC_KEYS", "TopoVAE"]
+__all__ = ["LOGGED_METRICS", "METRIC_KEYS", "NETWORK_PARTS", "TopoVAE", "freeze_parts"]
