@@ -137,6 +137,13 @@ def test_a_decoder_only_fine_tune_changes_the_decoder_alone(batch):
     assert changed == {"decoder"}
 
 
+def test_frozen_is_kept_as_a_plain_list_in_the_hyperparameters():
+    from omegaconf import ListConfig
+
+    model = tiny(frozen=ListConfig(["encoder", "latent"]))  # as Hydra passes it
+    assert type(model.hparams["frozen"]) is list and model.hparams["frozen"] == ["encoder", "latent"]
+
+
 def test_frozen_names_real_parts_and_leaves_something_to_train():
     with pytest.raises(ValueError, match=r"unknown network parts \['encodr'\]"):
         tiny(frozen=["encodr"])

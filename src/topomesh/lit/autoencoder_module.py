@@ -91,6 +91,7 @@ class TopoVAE(L.LightningModule):
         super().__init__()
         # plain containers only, so that checkpoints load with torch.load(weights_only=True)
         metrics = {str(k): v for k, v in dict(metrics or {}).items()}
+        frozen = [str(p) for p in (frozen or ())]
         if not 0.0 <= teacher_forcing_ratio <= 1.0:
             raise ValueError(f"teacher_forcing_ratio must be in [0, 1], got {teacher_forcing_ratio}")
         if scheduler_interval not in ("step", "epoch"):
