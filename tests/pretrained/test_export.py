@@ -113,3 +113,9 @@ def test_reconstruct_cli_reads_a_run_checkpoint_with_its_config(tiny_run, tmp_pa
     assert report["weights"] == str(ckpt) and report["res"] == 16 and report["faces"] > 0
     mesh = trimesh.load(out, process=False)
     assert_valid_mesh(torch.as_tensor(mesh.vertices), torch.as_tensor(mesh.faces), watertight=True)
+
+
+def test_trained_resolutions_count_the_stages_and_the_replayed_ones(tmp_path):
+    cfg = compose_cfg("train", tmp_path, ["experiment=corpus_vae_cpu_128"])
+    assert export_weights.trained_resolutions(cfg) == [32, 64, 128]
+    assert export_weights.trained_resolutions(compose_cfg("train", tmp_path, ["experiment=corpus_vae_cpu_64"])) == [64]

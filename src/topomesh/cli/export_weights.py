@@ -73,10 +73,11 @@ def _plain(cfg, key: str, default=_REQUIRED):
 
 
 def trained_resolutions(cfg) -> list[int]:
-    """data.res and every stage of a progressive-resolution schedule."""
+    """data.res and every stage and replay resolution of a progressive-resolution schedule."""
     ress = [int(_plain(cfg, "data.res"))]
     stages = _plain(cfg, "callbacks.progressive_resolution.stages", default=[])
-    return sorted({*ress, *(int(r) for _, r in stages or [])})
+    replay = _plain(cfg, "callbacks.progressive_resolution.replay", default=[])
+    return sorted({*ress, *(int(r) for _, r in stages or []), *(int(r) for r in replay or [])})
 
 
 def weights_config(cfg, resolutions=None, default_res: int | None = None) -> dict:
