@@ -194,7 +194,6 @@ class LatentDataModule(L.LightningDataModule):
             root, parts = self._split_records(res)
             vae, _ = self.vae()
             settings = self.encode_settings()
-            self.vae()
             identity = cache_identity(self._vae_id["latent_sha256"], root, settings)
             folder = latent_cache_dir(self.cache_dir, identity)
             unique = list({str(r["id"]): r for recs in parts.values() for r in recs}.values())

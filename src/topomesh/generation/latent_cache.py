@@ -88,11 +88,11 @@ def latent_space_mismatch(identity: Mapping, vae: MeshAutoencoder) -> str | None
     """None if ``vae`` makes the latents of the VAE ``identity`` names (``vae_identity``; a
     generator's ``config["vae"]``), else the short sha256 that differs. Identities with a
     ``latent_sha256`` match on it; older ones only on the whole state."""
-    key, digest = (("latent_sha256", latent_space_digest) if identity.get("latent_sha256")
-                   else ("state_sha256", vae_digest))
+    key, what, digest = (("latent_sha256", "latent", latent_space_digest) if identity.get("latent_sha256")
+                         else ("state_sha256", "state", vae_digest))
     want = str(identity.get(key) or "")
     got = digest(vae)
-    return None if not want or got == want else f"{key[:-7]} sha256 {got[:12]}, not {want[:12]}"
+    return None if not want or got == want else f"{what} sha256 {got[:12]}, not {want[:12]}"
 
 
 def item_label(record: dict) -> str | None:
@@ -105,20 +105,20 @@ def item_label(record: dict) -> str | None:
         return None
 
 
-def cache_identity(vae_sha: str, prepared_root: Path, settings: EncodeSettings) -> dict:
-    """What keys a latent cache folder (``settings.json``): the VAE (``vae_sha``: its
+def cache_identity(latent_sha: str, prepared_root: Path, settings: EncodeSettings) -> dict:
+    """What keys a latent cache folder (``settings.json``): the VAE (``latent_sha``: its
     ``latent_space_digest``, all that the latents depend on), the prepared data, the encoding."""
     settings_file = Path(prepared_root) / mf.SETTINGS
     prep = json.loads(settings_file.read_text()) if settings_file.is_file() else {}
-    return {"format": FORMAT, "format_version": FORMAT_VERSION, "vae_sha256": vae_sha, "prepared": prep,
+    return {"format": FORMAT, "format_version": FORMAT_VERSION, "latent_sha256": latent_sha, "prepared": prep,
             "prepared_folder": Path(prepared_root).name, "encode": settings.identity()}
 
 
 def latent_cache_dir(cache_dir, identity: dict) -> Path:
-    """``cache_dir/latents/<vae sha[:12]>-r<res>-<key>`` for a ``cache_identity``."""
+    """``cache_dir/latents/<latent sha[:12]>-r<res>-<key>`` for a ``cache_identity``."""
     key = hashlib.sha256(json.dumps(identity, sort_keys=True).encode()).hexdigest()[:16]
     res = identity.get("prepared", {}).get("res", "x")
-    return Path(cache_dir) / "latents" / f"{identity['vae_sha256'][:12]}-r{res}-{key}"
+    return Path(cache_dir) / "latents" / f"{identity['latent_sha256'][:12]}-r{res}-{key}"
 
 
 def item_path(folder: Path, item_id: str) -> Path:
