@@ -6,9 +6,12 @@ EVAL holds the folders of ``scripts/gpu/heldout_eval.sh``: ``heldout_<res>/`` (t
 each source's hash-held-out items and the shared meshes) and ``train_<res>/`` (a sample of training
 items), each with ``test/report/metrics.csv`` (one row per item; ids ``<source>__<item>``) and
 ``test/{pred,gt}/*.obj``. ``--curves`` are the run's CSV logs (one per training job; ``val/*`` rows are
-held-out validation items). Writes ``heldout.md`` (the paper's Table 2 form with its rows quoted,
-the train / held-out gap and the per-mesh table of the shared meshes), ``learning_curve.png``,
-``renders_<res>.png`` (GT | reconstruction of every shared mesh) and ``dihedral_<res>.png``.
+held-out validation items). ``--checkpoints SHAPES=DIR...`` are ``eval.py`` folders of successive
+checkpoints on one fixed held-out set (``--checkpoints-label`` names it), each with its shapes seen:
+the learning curve on that set (``heldout_curve.png`` and a table). Writes ``heldout.md`` (the
+paper's Table 2 form with its rows quoted, the train / held-out gap and the per-mesh table of the
+shared meshes), ``learning_curve.png``, ``renders_<res>.png`` (GT | reconstruction of every shared
+mesh) and ``dihedral_<res>.png``.
 """
 
 from __future__ import annotations
@@ -101,6 +104,50 @@ def plot_curve(out: Path, pts: dict, batch: int) -> None:
     plt.close(fig)
 
 
+CURVE_KEYS = ("f1", "f1_sharp", "anc")
+
+
+def checkpoint_points(specs: list[str]) -> list[tuple[int, dict[str, float]]]:
+    """``SHAPES=DIR`` pairs -> [(shapes seen, {cd, f1, f1_sharp, anc})] by shapes seen, from each
+    ``eval.py`` folder's ``metrics.json`` (``test/<key>``)."""
+    pts = []
+    for spec in specs:
+        shapes, sep, folder = spec.partition("=")
+        if not sep or not shapes.strip().isdigit():
+            raise SystemExit(f"--checkpoints: {spec!r} is not SHAPES=DIR (shapes seen, an eval.py folder)")
+        p = Path(folder) / "metrics.json"
+        if not p.is_file():
+            raise SystemExit(f"--checkpoints: {p} is missing (run eval.py with hydra.run.dir={folder})")
+        m = json.loads(p.read_text())
+        missing = [k for k in ("cd", *CURVE_KEYS) if f"test/{k}" not in m]
+        if missing:
+            raise SystemExit(f"--checkpoints: {p} has no test/{missing[0]}")
+        pts.append((int(shapes), {k: float(m[f"test/{k}"]) for k in ("cd", *CURVE_KEYS)}))
+    return sorted(pts, key=lambda t: t[0])
+
+
+def plot_checkpoints(out: Path, pts: list[tuple[int, dict[str, float]]], label: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 3.6))
+    xs = [s for s, _ in pts]
+    for k in CURVE_KEYS:
+        ax.plot(xs, [m[k] for _, m in pts], marker="o", ms=4, label=k)
+    for want in TARGETS.values():
+        ax.axhline(want, color="grey", lw=0.6, ls=":")
+    ax.set_xlabel("shapes seen")
+    ax.set_ylabel(label)
+    ax.set_ylim(0, 1)
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+
+
 def render_grid(folder: Path, out: Path, stems: list[str], size: int = 192) -> None:
     """GT | reconstruction of each stem (test/{gt,pred}/<stem>.obj), 4 pairs a row."""
     import numpy as np
@@ -148,6 +195,9 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=8, help="training batch size (shapes per step)")
     ap.add_argument("--out", type=Path, default=Path("docs/heldout"))
     ap.add_argument("--note", default="", help="a line on the training budget, quoted in the report")
+    ap.add_argument("--checkpoints", nargs="*", default=[], metavar="SHAPES=DIR",
+                    help="eval.py folders of successive checkpoints on one held-out set, with shapes seen")
+    ap.add_argument("--checkpoints-label", default="held-out metric", help="what the --checkpoints scored")
     ap.add_argument("--provenance", type=Path, default=None,
                     help="also write the means as a JSON {'heldout': ...} for topomesh-export-weights --extra")
     a = ap.parse_args(argv)
@@ -203,6 +253,14 @@ def main(argv=None) -> int:
         plot_curve(a.out / "learning_curve.png", pts, a.batch)
         lines += ["## Learning curve", "", "Held-out validation items (the corpus' val split) against shapes seen:",
                   "", "![learning curve](learning_curve.png)", ""]
+    if a.checkpoints:
+        pts = checkpoint_points(a.checkpoints)
+        plot_checkpoints(a.out / "heldout_curve.png", pts, a.checkpoints_label)
+        lines += ["## Held-out learning curve", "", f"{a.checkpoints_label}, checkpoint by checkpoint "
+                  "(dotted: the targets):", "",
+                  table(["shapes seen", "CD", "F1", "F1-Sharp", "ANC"],
+                        [[s, fmt(m["cd"]), *(fmt(m[k]) for k in CURVE_KEYS)] for s, m in pts]), "",
+                  "![held-out learning curve](heldout_curve.png)", ""]
     for res in ress:
         folder = a.eval / f"heldout_{res}" / "test"
         stems = sorted(p.stem for p in (folder / "gt").glob("*.obj") if group_of(p.stem) == "shared")

@@ -46,3 +46,25 @@ def test_tables_and_provenance(tmp_path):
     assert held["32"]["means"]["f1"] == pytest.approx(0.55) and len(held["32"]["meshes"]) == 4
     assert held["32"]["split"] == "corpus test split (cad + pybullet + shared)"
     assert held["32_training_items"]["means"]["f1"] == pytest.approx(0.7)
+
+
+def test_checkpoint_curve_table_and_plot(tmp_path):
+    ev = tmp_path / "eval"
+    _metrics(ev / "heldout_64", [_row("shared__fandisk", 0.5)])
+    specs = []
+    for shapes, f1 in ((1600, 0.6), (0, 0.4)):
+        d = tmp_path / f"ck{shapes}"
+        d.mkdir()
+        (d / "metrics.json").write_text(json.dumps({"test/cd": 0.02, "test/f1": f1, "test/f1_sharp": f1 - 0.1,
+                                                    "test/anc": 0.8}))
+        specs.append(f"{shapes}={d}")
+    out = tmp_path / "docs"
+    assert collect_heldout.main([str(ev), "--out", str(out), "--checkpoints", *specs,
+                                 "--checkpoints-label", "shared at 128"]) == 0
+    md = (out / "heldout.md").read_text()
+    assert "| 0 | 0.020 | 0.400 | 0.300 | 0.800 |\n| 1600 | 0.020 | 0.600 | 0.500 | 0.800 |" in md
+    assert (out / "heldout_curve.png").stat().st_size > 0
+    with pytest.raises(SystemExit, match="is not SHAPES=DIR"):
+        collect_heldout.main([str(ev), "--out", str(out), "--checkpoints", str(tmp_path)])
+    with pytest.raises(SystemExit, match=r"metrics\.json is missing"):
+        collect_heldout.main([str(ev), "--out", str(out), "--checkpoints", f"5={tmp_path / 'nowhere'}"])
