@@ -174,12 +174,16 @@ def render_grid(folder: Path, out: Path, stems: list[str], size: int = 192) -> N
 
 
 def provenance_block(heldout: dict[int, list[dict]], train: dict[int, list[dict]]) -> dict:
-    """The model card's held-out entries: ``"<res>"`` (the test split) and ``"<res>_training_items"``
-    (the gap), each with the metric means and the item ids."""
+    """The model card's held-out entries: ``"<res>"`` (the test split), ``"<res>_shared_meshes"``
+    (Topo-Bench-mini, where the split has them) and ``"<res>_training_items"`` (the gap), each with
+    the metric means and the item ids."""
     out = {}
     for res, rows in heldout.items():
         blocks = [(str(res), rows, "corpus test split (" + " + ".join(sorted({group_of(r["mesh"]) for r in rows}))
                    + ")")]
+        shared = [r for r in rows if group_of(r["mesh"]) == "shared"]
+        if shared and len(shared) < len(rows):
+            blocks.append((f"{res}_shared_meshes", shared, "the shared meshes (Topo-Bench-mini)"))
         if train.get(res):
             blocks.append((f"{res}_training_items", train[res], "a sample of the training split"))
         for key, items, split in blocks:

@@ -42,7 +42,9 @@ def test_tables_and_provenance(tmp_path):
     assert "f1 0.500 vs >= 0.95: missed by 0.450" in md
     assert "| 32³ | training items | 2 |" in md and "| 32³ | held-out items | 3 |" in md  # shared left out
     held = json.loads((tmp_path / "p.json").read_text())["heldout"]
-    assert set(held) == {"32", "32_training_items"}
+    assert set(held) == {"32", "32_shared_meshes", "32_training_items"}
+    shared = held["32_shared_meshes"]
+    assert shared["means"]["f1"] == pytest.approx(0.5) and shared["meshes"] == ["shared__fandisk"]
     assert held["32"]["means"]["f1"] == pytest.approx(0.55) and len(held["32"]["meshes"]) == 4
     assert held["32"]["split"] == "corpus test split (cad + pybullet + shared)"
     assert held["32_training_items"]["means"]["f1"] == pytest.approx(0.7)

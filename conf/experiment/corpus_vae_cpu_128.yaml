@@ -6,7 +6,10 @@
 # on the 64^3-stage VAE's latents, still fits the result; it also skips the encoder's backward pass.
 #   python scripts/prepare_corpus.py --res 128 --experiment corpus_vae_cpu_128   # optional, 2 workers
 #   python train.py experiment=corpus_vae_cpu_128
-# Resumable with hydra.run.dir=<run> ckpt_path=last.
+# Resumable with hydra.run.dir=<run> ckpt_path=last. 600 steps took 77 min (6-8 s a step on two threads)
+# and are the shipped topovae.pt (held-out F1 at 128^3 0.551 -> 0.752; docs/results.md). init_weights=shipped
+# now reads that result; the 64^3-stage start is
+#   git show f86fa5a:src/topomesh/pretrained/weights/topovae.pt > start.pt   (then init_weights=start.pt)
 defaults:
   - corpus_vae_cpu_64
 

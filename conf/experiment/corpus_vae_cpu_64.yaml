@@ -3,11 +3,11 @@
 # L-inf envelope) fine-tuned on the true-surface ground truth (issue 17's default) of the same
 # 1,000-item corpus at a fixed 64^3, the resolution it decodes at by default. About 3.2 s a step at
 # batch 8 on two quiet CPU threads; 1,000 steps took 65 min (with validation) and are the shipped
-# topovae.pt (held-out F1 at 64^3 0.552 -> 0.776; docs/results.md). A new run (resumable with
-# hydra.run.dir=<run> ckpt_path=last):
+# topovae.pt until the 128^3 stage (held-out F1 at 64^3 0.552 -> 0.776; docs/results.md). A new run
+# (resumable with hydra.run.dir=<run> ckpt_path=last):
 #   python scripts/prepare_corpus.py --res 64 --experiment corpus_vae_cpu_64   # optional, 2 workers
 #   python train.py experiment=corpus_vae_cpu_64
-# init_weights=shipped reads the file shipped now (since this stage: its result); the 800-step start is
+# init_weights=shipped reads the file shipped now (the 128^3 stage's result); the 800-step start is
 #   git show 688b686:src/topomesh/pretrained/weights/topovae.pt > start.pt   (then init_weights=start.pt)
 defaults:
   - corpus_vae_cpu_finetune
