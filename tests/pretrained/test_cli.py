@@ -62,8 +62,20 @@ def test_bad_resolutions_and_devices(tmp_path, capsys, box, shipped_info):
     too_big = 2 * max(shipped_info.resolutions)
     _fails(capsys, [box, out, "--res", too_big], f"res {too_big} is not supported", str(shipped_info.resolutions))
     _fails(capsys, [box, out, "--device", "tpu"], "device")
+    _fails(capsys, [box, out, "--samples", "0"], "--samples must be a positive integer, got 0")
     if not torch.cuda.is_available():
         _fails(capsys, [box, out, "--device", "cuda"], "no CUDA device")
+
+
+def test_samples_sets_the_encoder_input_size(box, shipped_info):
+    from topomesh.pretrained.reconstruct import prepare_input
+
+    default, _ = prepare_input(box, shipped_info, 32)
+    more, _ = prepare_input(box, shipped_info, 32, samples=3000)
+    assert default.points.shape == (int(shipped_info.data["samples"]), 3) and more.points.shape == (3000, 3)
+    assert bool(torch.isfinite(more.points).all()) and bool((more.points.abs() <= 1).all())
+    with pytest.raises(ValueError, match="samples must be a positive integer"):
+        prepare_input(box, shipped_info, 32, samples=2.5)
 
 
 def test_bad_weights(tmp_path, capsys, box):

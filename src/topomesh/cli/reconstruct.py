@@ -27,6 +27,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--ckpt", help="weights file (.pt) or Lightning checkpoint (.ckpt); default: the shipped weights")
     ap.add_argument("--config", help="for a .ckpt: its run's config.yaml (default: beside checkpoints/)")
     ap.add_argument("--res", type=int, default=None, help="grid resolution, e.g. 64 or 128 (default: the weights')")
+    ap.add_argument("--samples", type=int, default=None,
+                    help="surface samples the encoder reads (default: the weights' training setting; 16384 "
+                         "scores higher at 128 with the shipped weights, docs/results.md)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
     ap.add_argument("--metrics", action="store_true", help="print CD, F1, F1-Sharp and ANC against the input")
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON (implies --metrics)")
@@ -77,6 +80,8 @@ def main(argv=None) -> int:
                      f"{list(MESH_SUFFIXES)}")
     if args.res is not None and not is_power_of_two(args.res):
         return _fail(f"--res must be a power of two, got {args.res}")
+    if args.samples is not None and args.samples < 1:
+        return _fail(f"--samples must be a positive integer, got {args.samples}")
     try:
         dev = torch.device(args.device)
     except RuntimeError:
@@ -86,7 +91,7 @@ def main(argv=None) -> int:
     try:
         model, info = load_model(args.ckpt, args.config, args.device)
         res = info.check_res(args.res)
-        rec = reconstruct(src, model, info, res=res, device=args.device, metrics=want_metrics)
+        rec = reconstruct(src, model, info, res=res, device=args.device, metrics=want_metrics, samples=args.samples)
     except MeshInputError as exc:
         return _fail(f"bad input: {exc}")
     except (WeightsError, RunConfigError) as exc:
@@ -104,7 +109,8 @@ def main(argv=None) -> int:
     except OSError as exc:
         return _fail(f"cannot write the output: {exc}")
     summary = {"input": str(src), "output": args.output, "weights": str(info.path), "res": rec.res,
-               "device": str(args.device), "verts": int(rec.verts.shape[0]), "faces": int(rec.faces.shape[0]),
+               "samples": int(args.samples or info.data["samples"]), "device": str(args.device),
+               "verts": int(rec.verts.shape[0]), "faces": int(rec.faces.shape[0]),
                "latent_voxels": int(rec.latent_coords.shape[0]), "open_edges": rec.open_edges,
                "added_voxels": rec.added_voxels, "seconds": rec.timings}
     if args.json:

@@ -87,15 +87,20 @@ class Reconstruction:
         return self.faces.shape[0] == 0
 
 
-def prepare_settings(info: WeightsInfo, res: int, device: str | torch.device = "cpu") -> PrepareSettings:
-    """How an input is remeshed and sampled for these weights at ``res`` (remesh on ``device``)."""
+def prepare_settings(info: WeightsInfo, res: int, device: str | torch.device = "cpu",
+                     samples: int | None = None) -> PrepareSettings:
+    """How an input is remeshed and sampled for these weights at ``res`` (remesh on ``device``):
+    ``samples`` surface samples (default: the weights' ``data.samples``, the training setting)."""
+    if samples is not None and (isinstance(samples, bool) or int(samples) != samples or samples < 1):
+        raise ValueError(f"samples must be a positive integer, got {samples!r}")
     remesher = Remesher(res=res, device=str(device), **info.remesher)
-    return PrepareSettings.from_remesher(remesher, res=res, samples=int(info.data["samples"]),
+    return PrepareSettings.from_remesher(remesher, res=res, samples=int(samples or info.data["samples"]),
                                          seed=int(info.data["seed"]))
 
 
-def prepare_input(path, info: WeightsInfo, res: int, device: str | torch.device = "cpu"):
-    """The encoder's input for the mesh file ``path`` at ``res``, as a training item gets it.
+def prepare_input(path, info: WeightsInfo, res: int, device: str | torch.device = "cpu", samples: int | None = None):
+    """The encoder's input for the mesh file ``path`` at ``res``, as a training item gets it
+    (with ``samples`` surface samples instead of the weights' where given).
 
     Returns:
         (sample, record): the ``collate.MeshSample`` (CPU) and the preparation's manifest record.
@@ -103,7 +108,7 @@ def prepare_input(path, info: WeightsInfo, res: int, device: str | torch.device 
         MeshInputError (a ValueError) for an unusable mesh; ValueError for a failing remesh.
     """
     path = Path(path)
-    settings = prepare_settings(info, res, device)
+    settings = prepare_settings(info, res, device, samples)
     data = info.data
     with tempfile.TemporaryDirectory(prefix="topomesh-reconstruct-") as tmp:
         rec = prepare_item(Item(id="input", source=str(path)), tmp, settings)
@@ -133,7 +138,7 @@ def _sync(device: torch.device) -> None:
 
 @torch.no_grad()
 def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None = None, device=None,
-                metrics: bool = False, close: bool = True) -> Reconstruction:
+                metrics: bool = False, close: bool = True, samples: int | None = None) -> Reconstruction:
     """Reconstruct the mesh file ``path`` through ``model`` (module docstring).
 
     Args:
@@ -142,6 +147,8 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
         metrics: also measure the reconstruction against the input mesh with the weights' metric settings.
         close: close the holes where the decoder pruned a cell of a crossing edge (``closing``), so the
             output is watertight; False keeps the decoder's mesh as it is.
+        samples: surface samples the encoder reads (default: the weights' training setting). More
+            than trained with can help at fine grids (docs/results.md: 16,384 instead of 8,192 at 128³).
     Raises:
         MeshInputError for an unusable mesh; ValueError for a bad res or device. A network that decodes
         no surface gives an empty mesh (``Reconstruction.is_empty``), not an error.
@@ -154,7 +161,7 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
     model.encoder.check_res(res)
     t0 = time.perf_counter()
     in_verts, in_faces = load_mesh(path)  # a clear MeshInputError before anything heavy
-    sample, rec = prepare_input(path, info, res, dev)
+    sample, rec = prepare_input(path, info, res, dev, samples)
     t1 = time.perf_counter()
     batch = collate_meshes([sample]).to(dev)
     was_training = model.training
