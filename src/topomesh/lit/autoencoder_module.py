@@ -77,7 +77,7 @@ class TopoVAE(L.LightningModule):
         compile: ``torch.compile`` the dense MLPs (``models.compile``; first steps are slow).
         frozen: network parts kept fixed (``"encoder"``, ``"latent"``, ``"decoder"``): left out of the
             optimizer and of autograd. Freezing encoder and latent fine-tunes the decoder alone and keeps
-            the latent space, so a generator trained on the latents still fits (``vae_latent_digest``).
+            the latent space, so a generator trained on the latents still fits (``latent_cache.latent_space_digest``).
     Mixed precision comes from the trainer (``trainer.precision=bf16-mixed``): autocast then covers
     the network, while the decoder's mesh extraction and the losses run in float32.
     """
