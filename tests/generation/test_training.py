@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import csv
 import json
+import shutil
 
 import pytest
 import torch
@@ -15,7 +16,7 @@ from topomesh.cli.common import ConfigError, check_config
 from topomesh.cli.export_generator import main as export_main
 from topomesh.cli.train import run_train
 from topomesh.generation.latent_cache import vae_digest
-from topomesh.generation.weights import checkpoint_generator, load_generator
+from topomesh.generation.weights import checkpoint_generator, load_generator, read_generator, save_generator
 from topomesh.pretrained import load_autoencoder
 
 
@@ -69,6 +70,25 @@ def test_the_run_exports_the_generator_it_trained(smoke_run, tmp_path):
     assert all(torch.allclose(x.feats, y.feats, atol=0.05) for x, y in zip(a, b, strict=True)
                if torch.equal(x.coords, y.coords))
     assert export_main([str(tmp_path / "nothing"), str(out)]) == 2
+
+
+def test_the_run_export_names_the_vae_its_last_test_used(smoke_run, tmp_path):
+    # a run re-tested through a decoder-only fine-tune of its VAE: generator.pt (same tensors) names that
+    # VAE, the checkpoint still the one it trained with; the export takes the newer identity
+    run, _ = smoke_run
+    copy = tmp_path / "run"
+    shutil.copytree(run / "checkpoints", copy / "checkpoints")
+    stored = read_generator(run / "generator.pt")
+    gen, _ = load_generator(run / "generator.pt")
+    retested = {**stored["config"]["vae"], "state_sha256": "cd" * 32}
+    save_generator(copy / "generator.pt", gen, retested, stored["provenance"])
+    assert export_main([str(copy), str(tmp_path / "g.pt")]) == 0
+    assert load_generator(tmp_path / "g.pt")[1].config["vae"] == retested
+    with torch.no_grad():  # another generator's file does not count
+        next(gen.parameters()).add_(1.0)
+    save_generator(copy / "generator.pt", gen, retested, stored["provenance"])
+    assert export_main([str(copy), str(tmp_path / "g2.pt")]) == 0
+    assert load_generator(tmp_path / "g2.pt")[1].config["vae"] == stored["config"]["vae"]
 
 
 def test_generator_experiments_compose_and_check(tmp_path):

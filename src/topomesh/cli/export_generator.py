@@ -34,6 +34,18 @@ def parse_args(argv=None) -> argparse.Namespace:
     return ap.parse_args(argv)
 
 
+def same_state(stored: dict, gen) -> bool:
+    """Whether a generator file's tensors (``read_generator``) are ``gen``'s, at the file's precision.
+
+    A run restored after its last step to re-test the generator through a decoder-only fine-tune of
+    its VAE writes no new checkpoint, but exports ``generator.pt`` with that VAE's identity."""
+    import torch
+
+    state, ours = stored["state_dict"], gen.state_dict()
+    return state.keys() == ours.keys() and all(
+        torch.equal(v, ours[k].detach().cpu().to(v.dtype)) for k, v in state.items())
+
+
 def _fail(msg: str) -> int:
     print(f"{PROG}: error: {msg}", file=sys.stderr)
     return 2
@@ -65,9 +77,12 @@ def main(argv=None) -> int:
             provenance = {"checkpoint": {**meta, "file": src.name, "sha256": sha256_file(src)}}
             run_export = src.parent.parent / "generator.pt"  # <run>/checkpoints/x.ckpt: the run's own export
             if run_export.is_file():
-                training = read_generator(run_export).get("provenance", {}).get("training")
+                own = read_generator(run_export)
+                training = own.get("provenance", {}).get("training")
                 if training:
                     provenance["training"] = training
+                if same_state(own, gen):  # written at the run's last fit end: its VAE is the one tested last
+                    config = {**config, "vae": own["config"]["vae"]}
         else:
             stored = read_generator(src)
             gen = generator_from_state(stored["config"]["generator"], stored["state_dict"], src)
