@@ -169,11 +169,6 @@ class LatentDataModule(L.LightningDataModule):
             self._vae_id = vae_identity(self._vae[0], self._vae[1].path)
         return self._vae
 
-    @property
-    def vae_sha256(self) -> str:
-        self.vae()
-        return self._vae_id["state_sha256"]
-
     def encode_settings(self) -> EncodeSettings:
         m = self.meshes
         return EncodeSettings(points=m.points, num_points=m.num_points, seed=m.seed, ref_points=self.ref_points)
