@@ -12,9 +12,10 @@ import pytest
 import torch
 
 from tests.lit.cfg import QUIET, compose_cfg
-from topomesh.cli.common import ConfigError, check_config
+from topomesh.cli.common import ConfigError, build, check_config, init_network
 from topomesh.cli.export_generator import main as export_main
 from topomesh.cli.train import run_train
+from topomesh.generation.generator import build_generator
 from topomesh.generation.latent_cache import vae_digest
 from topomesh.generation.weights import checkpoint_generator, load_generator, read_generator, save_generator
 from topomesh.pretrained import load_autoencoder
@@ -92,11 +93,11 @@ def test_the_run_export_names_the_vae_its_last_test_used(smoke_run, tmp_path):
 
 
 def test_generator_experiments_compose_and_check(tmp_path):
-    for exp in ("generator_smoke", "generator_procedural"):
+    for exp, res in (("generator_smoke", 32), ("generator_procedural", 32), ("generator_procedural_64", 64)):
         cfg = compose_cfg("train", tmp_path, [f"experiment={exp}"])
         check_config(cfg)
         assert cfg.trainer.accelerator == "cpu" and "encoder" not in cfg.model
-        assert cfg.data.meshes.res == 32
+        assert cfg.data.meshes.res == res
     cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", "generator=base"])
     assert cfg.model.dit.channels == 256
 
@@ -127,3 +128,46 @@ def test_a_resumed_run_trains_exactly_as_an_uninterrupted_one(tmp_path, cache_di
     b, _ = load_generator(tmp_path / "b" / "run" / "generator.pt")
     for k, v in a.state_dict().items():
         assert torch.equal(v, b.state_dict()[k]), k
+
+
+def test_init_weights_starts_a_generator_from_a_file_or_checkpoint(smoke_run, tmp_path, cache_dir):
+    run, _ = smoke_run
+    trained, _ = load_generator(run / "generator.pt")
+    for src in (run / "generator.pt", run / "checkpoints" / "last.ckpt"):
+        cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", *QUIET, "data.progress=false",
+                                              f"init_weights={src}"], cache=cache_dir)
+        _, model, _ = build(cfg)
+        for k, v in trained.state_dict().items():
+            assert torch.allclose(model.generator.state_dict()[k], v.float(), atol=1e-3), (src.name, k)
+
+
+def _spec_with(gen, **changes) -> dict:
+    spec = gen.spec()
+    spec.update(changes)
+    return spec
+
+
+def test_init_weights_keeps_the_datas_latent_statistics_and_refuses_other_classes(smoke_run, tmp_path):
+    run, _ = smoke_run
+    trained, _ = load_generator(run / "generator.pt")
+    c = len(trained.latent_mean)
+    # the model being trained: same networks, latent statistics of other data (another resolution)
+    target = build_generator(_spec_with(trained, latent_mean=[0.5] * c, latent_std=[2.0] * c, res=64,
+                                        latent_res=16))
+    model = type("Module", (), {"generator": target})()
+    init_network(model, str(run / "generator.pt"))
+    assert torch.equal(target.latent_mean, torch.full((c,), 0.5))
+    assert torch.equal(target.latent_std, torch.full((c,), 2.0))
+    key = next(k for k in trained.state_dict() if k not in ("latent_mean", "latent_std"))
+    assert torch.allclose(target.state_dict()[key], trained.state_dict()[key])
+    # label embeddings are per class: another class order is refused, as is another network width
+    model.generator = build_generator(_spec_with(trained, classes=list(reversed(trained.classes))))
+    with pytest.raises(ConfigError, match=r"trained on classes \['box', 'tube'\].*same order"):
+        init_network(model, str(run / "generator.pt"))
+    wider = _spec_with(trained)
+    wider["dit"] = {**wider["dit"], "channels": wider["dit"]["channels"] * 2}
+    model.generator = build_generator(wider)
+    with pytest.raises(ConfigError, match="does not fit this generator"):
+        init_network(model, str(run / "generator.pt"))
+    with pytest.raises(ConfigError, match="init_weights"):
+        init_network(model, str(tmp_path / "missing.pt"))

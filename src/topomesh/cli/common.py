@@ -163,10 +163,14 @@ def instantiate_list(cfg: DictConfig | None, what: str) -> list:
 
 
 def init_network(model, path: str) -> None:
-    """Start ``model``'s network (``TopoVAE.net``) from a weights file or a run's checkpoint: its shapes
-    must match (ConfigError naming the first mismatch otherwise). ``shipped``: the package's weights."""
+    """Start ``model``'s network (``TopoVAE.net``, or ``LatentFlowModule.generator``) from a weights
+    file or a run's checkpoint: its shapes must match (ConfigError naming the first mismatch otherwise).
+    ``shipped``: the package's weights."""
     from topomesh.pretrained.weights import DEFAULT_WEIGHTS, WeightsError, network_state
 
+    if hasattr(model, "generator"):
+        _init_generator(model, path)
+        return
     if path == "shipped":
         path = str(DEFAULT_WEIGHTS)
     try:
@@ -179,6 +183,37 @@ def init_network(model, path: str) -> None:
         raise ConfigError(f"init_weights: {path} does not fit this model (first mismatch: {bad[0]})")
     model.net.load_state_dict(state)
     log.info("network initialised from %s", path)
+
+
+# the generator's latent statistics come from the data it now trains on, not from the file it starts from
+_DATA_BUFFERS = ("latent_mean", "latent_std")
+
+
+def _init_generator(model, path: str) -> None:
+    """``init_network`` for a latent generator: the same classes in the same order (the label embeddings
+    are per class), the networks' shapes equal; the latent statistics stay the data's."""
+    from topomesh.generation.weights import DEFAULT_GENERATOR, generator_state
+    from topomesh.pretrained.weights import WeightsError
+
+    if path == "shipped":
+        path = str(DEFAULT_GENERATOR)
+    try:
+        state, config = generator_state(path)
+    except (WeightsError, FileNotFoundError) as exc:
+        raise ConfigError(f"init_weights: {exc}") from exc
+    gen = model.generator
+    classes = list(config["generator"].get("classes", []))
+    if classes != list(gen.classes):
+        raise ConfigError(f"init_weights: {path} was trained on classes {classes}, this data has "
+                          f"{list(gen.classes)} (same names in the same order needed)")
+    own = {k: v for k, v in gen.state_dict().items() if k not in _DATA_BUFFERS}
+    state = {k: v for k, v in state.items() if k not in _DATA_BUFFERS}
+    bad = [k for k in own if k not in state or state[k].shape != own[k].shape] + [k for k in state if k not in own]
+    if bad:
+        raise ConfigError(f"init_weights: {path} does not fit this generator (first mismatch: {bad[0]})")
+    gen.load_state_dict(state, strict=False)
+    log.info("generator initialised from %s (trained at res %s; now res %d)", path,
+             config["generator"].get("res"), gen.res)
 
 
 def build(cfg: DictConfig, extra_callbacks: list | None = None):

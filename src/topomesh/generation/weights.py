@@ -116,7 +116,10 @@ def save_generator(path, generator: LatentGenerator, vae: Mapping, provenance: M
 def read_generator(path) -> dict:
     """The checked contents of a generator weights file; WeightsError otherwise."""
     p = Path(path)
-    obj = torch_load_safe(p)
+    return _checked_generator(torch_load_safe(p), p)
+
+
+def _checked_generator(obj, p: Path) -> dict:
     if not isinstance(obj, dict) or obj.get("format") != FORMAT:
         if isinstance(obj, dict) and obj.get("format") == "topomesh.pretrained.weights":
             raise WeightsError(f"{p}: a Topo-VAE weights file, not a generator (pass it as the VAE)")
@@ -165,13 +168,34 @@ def checkpoint_generator(path) -> tuple[LatentGenerator, dict, dict]:
     (read with ``weights_only=True``)."""
     p = Path(path)
     ckpt = torch_load_safe(p)
-    if not isinstance(ckpt, dict) or "pytorch-lightning_version" not in ckpt or CKPT_KEY not in ckpt:
+    if not isinstance(ckpt, dict) or "pytorch-lightning_version" not in ckpt:
+        raise WeightsError(f"{p}: not a Lightning checkpoint of a topomesh generator (no {CKPT_KEY!r} entry)")
+    state, config = _checkpoint_parts(ckpt, p)
+    return generator_from_state(config["generator"], state, p), config, checkpoint_meta(ckpt)
+
+
+def _checkpoint_parts(ckpt: dict, p: Path) -> tuple[dict, dict]:
+    """(generator state, config) of a loaded ``LatentFlowModule`` checkpoint."""
+    if CKPT_KEY not in ckpt:
         raise WeightsError(f"{p}: not a Lightning checkpoint of a topomesh generator (no {CKPT_KEY!r} entry)")
     config = _check_config(ckpt[CKPT_KEY], p)
     state = {k[len(CKPT_PREFIX):]: v for k, v in ckpt.get("state_dict", {}).items() if k.startswith(CKPT_PREFIX)}
     if not state:
         raise WeightsError(f"{p}: the checkpoint's state_dict has no {CKPT_PREFIX}* entries")
-    return generator_from_state(config["generator"], state, p), config, checkpoint_meta(ckpt)
+    return state, config
+
+
+def generator_state(path) -> tuple[dict[str, torch.Tensor], dict]:
+    """(state in float32, config) of a generator weights file or of a ``LatentFlowModule`` checkpoint,
+    read with ``weights_only``: the starting point of a fine-tuning run (another resolution, more steps)."""
+    p = Path(path)
+    obj = torch_load_safe(p)
+    if isinstance(obj, dict) and "pytorch-lightning_version" in obj:
+        state, config = _checkpoint_parts(obj, p)
+    else:
+        obj = _checked_generator(obj, p)
+        config, state = obj["config"], obj["state_dict"]
+    return {k: v.float() if v.is_floating_point() else v for k, v in state.items()}, config
 
 
 def check_vae(info: GeneratorInfo, vae, vae_path) -> None:
