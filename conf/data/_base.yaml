@@ -13,6 +13,8 @@ points: samples    # encoder input: dense surface samples + normals (several per
                    # attention trains), or "vertices": the remeshed mesh vertices (the paper; ~1 per voxel here)
 num_points: null   # subsample the encoder points to at most this many
 samples: 16384     # surface samples stored per prepared item
+samples_res: null  # or a resolution: above it, samples grow as (res / samples_res)^2 (the same samples per
+                   # surface voxel; the encoder's voxels are those that get a sample)
 eval_points: 4096
 num_val: 2
 num_test: 2

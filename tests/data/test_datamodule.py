@@ -17,6 +17,7 @@ from topomesh.data.collate import MeshBatch, collate_meshes
 from topomesh.data.datamodule import MeshDataModule
 from topomesh.data.datasets import MeshDataset
 from topomesh.data.prepare import PrepareSettings
+from topomesh.data.prepare_types import samples_at
 from topomesh.data.procedural import KINDS, cad_shape, cad_shapes, write_cad_shapes
 from topomesh.data.sources import (
     DataSourceError,
@@ -118,6 +119,25 @@ def test_samples_mode_and_subsampling(cache):
     assert float(torch.cdist(s.points, verts).min(dim=1).values.max()) < 2 * 3**0.5 / 16
     with pytest.raises(ValueError, match=r"data\.points"):
         MeshDataset(dm.prepared_root(), [], points="voxels")
+
+
+def test_samples_res_keeps_the_samples_per_surface_voxel_on_finer_grids(cache):
+    assert [samples_at(1000, r, 32) for r in (16, 32, 64, 128)] == [1000, 1000, 4000, 16000]
+    assert samples_at(1000, 128, None) == 1000
+    dm = dm_for(ProceduralSource(3, seed=0), cache, samples_res=16, samples=256, points="samples")
+    assert dm.settings(16).samples == 256 and dm.settings(32).samples == 1024
+    dm.setup("fit")
+    dm.set_resolution(32)
+    assert dm.splits["train"][0].points.shape == (1024, 3)
+    # the encoder's voxels are those that get a sample: more samples cover more of the GT's surface voxels
+    gt = dm.splits["train"][0].gt
+    def covered(points):
+        cells = ((points + 1) * 16).floor().long().clamp(0, 31)
+        return torch.unique(cells[:, 0] * 1024 + cells[:, 1] * 32 + cells[:, 2]).numel()
+    assert covered(dm.splits["train"][0].points) > covered(dm.splits["train"][0].points[:256])
+    assert gt.res == 32
+    with pytest.raises(ValueError, match=r"data\.samples_res"):
+        dm_for(ProceduralSource(3, seed=0), cache, samples_res=24)
 
 
 def test_set_resolution_switches_every_split_and_existing_loaders(cache):

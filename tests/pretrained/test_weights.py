@@ -21,6 +21,7 @@ from topomesh.pretrained.weights import (
     read_weights,
     resolve_device,
     save_weights,
+    update_data_settings,
     update_provenance,
 )
 
@@ -74,6 +75,25 @@ def test_update_provenance_keeps_the_tensors_bit_for_bit(tmp_path):
     assert after["provenance"] == {"a": 1, "heldout": {"64": {"means": {"f1": 0.5}}}}
     assert after["state_sha256"] == before["state_sha256"]
     assert all(torch.equal(after["state_dict"][k], v) for k, v in before["state_dict"].items())
+
+
+def test_update_data_settings_keeps_the_tensors_and_checks_the_config(tmp_path):
+    from topomesh.pretrained.reconstruct import default_samples
+
+    path = tmp_path / "w.pt"
+    save_weights(path, tiny_model(), tiny_config(), {"a": 1}, fp16=True)
+    before = read_weights(path)
+    _, info = load_autoencoder(path)
+    assert default_samples(info, 32) == 2048  # no samples_res: the training count at every resolution
+    update_data_settings(path, {"samples_res": 16})
+    after = read_weights(path)
+    assert after["config"]["data"]["samples_res"] == 16 and after["provenance"] == {"a": 1}
+    assert after["state_sha256"] == before["state_sha256"]
+    assert all(torch.equal(after["state_dict"][k], v) for k, v in before["state_dict"].items())
+    _, info = load_autoencoder(path)
+    assert default_samples(info, 16) == 2048 and default_samples(info, 32) == 4 * 2048
+    with pytest.raises(WeightsError, match="samples_res must be null or a power of two"):
+        update_data_settings(path, {"samples_res": 24})
 
 
 def test_a_pickled_custom_class_is_refused_and_never_runs(tmp_path):

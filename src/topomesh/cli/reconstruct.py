@@ -28,8 +28,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--config", help="for a .ckpt: its run's config.yaml (default: beside checkpoints/)")
     ap.add_argument("--res", type=int, default=None, help="grid resolution, e.g. 64 or 128 (default: the weights')")
     ap.add_argument("--samples", type=int, default=None,
-                    help="surface samples the encoder reads (default: the weights' training setting; 16384 "
-                         "scores higher at 128 with the shipped weights, docs/results.md)")
+                    help="surface samples the encoder reads (default: the weights' training count, scaled "
+                         "as res^2 above the weights' samples_res: 32768 at 128 with the shipped weights)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
     ap.add_argument("--metrics", action="store_true", help="print CD, F1, F1-Sharp and ANC against the input")
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON (implies --metrics)")
@@ -59,6 +59,7 @@ def main(argv=None) -> int:
     from topomesh.cli.export_weights import RunConfigError
     from topomesh.pretrained.reconstruct import (
         check_output_suffix,
+        default_samples,
         reconstruct,
         save_latent,
         write_mesh,
@@ -109,7 +110,7 @@ def main(argv=None) -> int:
     except OSError as exc:
         return _fail(f"cannot write the output: {exc}")
     summary = {"input": str(src), "output": args.output, "weights": str(info.path), "res": rec.res,
-               "samples": int(args.samples or info.data["samples"]), "device": str(args.device),
+               "samples": int(args.samples or default_samples(info, rec.res)), "device": str(args.device),
                "verts": int(rec.verts.shape[0]), "faces": int(rec.faces.shape[0]),
                "latent_voxels": int(rec.latent_coords.shape[0]), "open_edges": rec.open_edges,
                "added_voxels": rec.added_voxels, "seconds": rec.timings}

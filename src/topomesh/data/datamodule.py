@@ -28,7 +28,7 @@ from topomesh.data import manifest as mf
 from topomesh.data.collate import MeshBatch, PaddedIndex, collate_meshes
 from topomesh.data.corpus import split_by_field
 from topomesh.data.datasets import POINT_MODES, MeshDataset
-from topomesh.data.prepare_types import PrepareSettings
+from topomesh.data.prepare_types import PrepareSettings, samples_at
 from topomesh.data.sources import DataSource, DataSourceError
 from topomesh.utils.resolution import check_resolution
 
@@ -127,6 +127,8 @@ class MeshDataModule(L.LightningDataModule):
             the copies to a GPU run asynchronously; workers stay alive between epochs when there are any.
         points, num_points: encoder input, see ``datasets.MeshDataset``.
         samples: dense surface samples stored per prepared item.  eval_points: of them, per item in batches.
+        samples_res: None, or the resolution ``samples`` is meant for: at a finer grid the count grows as
+            (res / samples_res)^2, the same samples per surface voxel (``prepare_types.samples_at``).
         num_val, num_test, holdout: the splits (module docstring).  repeat: training items per epoch
             = repeat x training set.  seed: shuffling, subsampling and sample seed.
         prepare_workers: remeshing processes (0: in this process).
@@ -136,6 +138,7 @@ class MeshDataModule(L.LightningDataModule):
                  cache_dir: str = "cache", batch_size: int = 2, eval_batch_size: int = 1, num_workers: int = 0,
                  pin_memory: bool = False,
                  points: str = "vertices", num_points: int | None = None, samples: int = 16384,
+                 samples_res: int | None = None,
                  eval_points: int = 4096, num_val: int = 2, num_test: int | None = 2, holdout: bool = True,
                  repeat: int = 1,
                  seed: int = 0, prepare_workers: int = 0, progress: bool = True):
@@ -153,6 +156,7 @@ class MeshDataModule(L.LightningDataModule):
             raise ValueError("data.num_val and data.num_test must be >= 0 (num_test: or null, every item)")
         if num_test is None and holdout:
             raise ValueError("data.num_test=null (every item in the test set) needs data.holdout=false")
+        self.samples_res = None if samples_res is None else check_resolution(samples_res, "data.samples_res")
         self.source, self.res, self.limit, self.remesher = source, check_res(res), limit, remesher
         self.cache_dir = Path(cache_dir)
         self.batch_size, self.eval_batch_size, self.num_workers = batch_size, eval_batch_size, num_workers
@@ -166,8 +170,9 @@ class MeshDataModule(L.LightningDataModule):
     # -- preparation -------------------------------------------------------------------------------
 
     def settings(self, res: int | None = None) -> PrepareSettings:
-        return PrepareSettings.from_remesher(self.remesher, res=self.res if res is None else res,
-                                             samples=self.samples, seed=self.seed)
+        res = self.res if res is None else res
+        samples = samples_at(self.samples, res, self.samples_res)
+        return PrepareSettings.from_remesher(self.remesher, res=res, samples=samples, seed=self.seed)
 
     def prepared_root(self, res: int | None = None) -> Path:
         """The prepared folder at ``res`` (default: the current resolution), prepared if needed."""

@@ -63,6 +63,19 @@ class Item:
     source: str
 
 
+def samples_at(samples: int, res: int, samples_res: int | None = None) -> int:
+    """Surface samples per item at grid ``res`` when ``samples`` is the count at ``samples_res``.
+
+    The encoder builds its voxels from the samples, so a surface voxel that gets none is missing from
+    the latent grid and its surface from the reconstruction. The number of surface voxels grows as
+    res^2; scaling the samples by (res / samples_res)^2 above ``samples_res`` keeps the samples per
+    voxel of that resolution. At or below it, and with ``samples_res`` None, ``samples`` unchanged.
+    """
+    if samples_res is None or res <= samples_res:
+        return int(samples)
+    return int(samples) * (int(res) // int(samples_res)) ** 2
+
+
 @dataclass(frozen=True)
 class PrepareSettings:
     """How every item of a prepared folder is made.

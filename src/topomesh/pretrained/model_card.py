@@ -60,6 +60,9 @@ def model_card(info: WeightsInfo, size: int | None = None) -> str:
             f"of the resolutions {info.resolutions} (default {info.default_res}); the encoder reads "
             + (f"{data['samples']} surface samples of the remeshed mesh" if data["points"] == "samples"
                else "the remeshed mesh's vertices") + " with their normals"
+            + (f" ({data['samples']} x (res / {data['samples_res']})^2 on grids finer than {data['samples_res']}^3,"
+               " the same samples per surface voxel)" if data["points"] == "samples" and data.get("samples_res")
+               else "")
             + (f" (subsampled to {data['num_points']})" if data.get("num_points") else "")
             + f". Trained at res {', '.join(str(r) for r in train.get('resolutions', [data['res']]))}.", ""]
     out += ["## Training", ""]

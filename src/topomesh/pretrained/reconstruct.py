@@ -26,6 +26,7 @@ import torch
 from topomesh.data.collate import collate_meshes
 from topomesh.data.datasets import MeshDataset
 from topomesh.data.prepare import Item, PrepareSettings, prepare_item
+from topomesh.data.prepare_types import samples_at
 from topomesh.geometry.dmc_grid import DMCGrid, dmc_grid_from_mesh
 from topomesh.metrics import MetricSettings, evaluate
 from topomesh.models.autoencoder import MeshAutoencoder
@@ -90,12 +91,19 @@ class Reconstruction:
 def prepare_settings(info: WeightsInfo, res: int, device: str | torch.device = "cpu",
                      samples: int | None = None) -> PrepareSettings:
     """How an input is remeshed and sampled for these weights at ``res`` (remesh on ``device``):
-    ``samples`` surface samples (default: the weights' ``data.samples``, the training setting)."""
+    ``samples`` surface samples (default: ``default_samples``)."""
     if samples is not None and (isinstance(samples, bool) or int(samples) != samples or samples < 1):
         raise ValueError(f"samples must be a positive integer, got {samples!r}")
     remesher = Remesher(res=res, device=str(device), **info.remesher)
-    return PrepareSettings.from_remesher(remesher, res=res, samples=int(samples or info.data["samples"]),
+    return PrepareSettings.from_remesher(remesher, res=res, samples=int(samples or default_samples(info, res)),
                                          seed=int(info.data["seed"]))
+
+
+def default_samples(info: WeightsInfo, res: int) -> int:
+    """The surface samples the weights' encoder reads at ``res``: their ``data.samples``, scaled above
+    ``data.samples_res`` where the weights name one (``data.prepare_types.samples_at``)."""
+    data = info.data
+    return samples_at(int(data["samples"]), int(res), data.get("samples_res"))
 
 
 def prepare_input(path, info: WeightsInfo, res: int, device: str | torch.device = "cpu", samples: int | None = None):
@@ -147,8 +155,8 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
         metrics: also measure the reconstruction against the input mesh with the weights' metric settings.
         close: close the holes where the decoder pruned a cell of a crossing edge (``closing``), so the
             output is watertight; False keeps the decoder's mesh as it is.
-        samples: surface samples the encoder reads (default: the weights' training setting). More
-            than trained with can help at fine grids (docs/results.md: 16,384 instead of 8,192 at 128³).
+        samples: surface samples the encoder reads (default: ``default_samples``, the training count,
+            scaled up on grids finer than the weights' ``data.samples_res``).
     Raises:
         MeshInputError for an unusable mesh; ValueError for a bad res or device. A network that decodes
         no surface gives an empty mesh (``Reconstruction.is_empty``), not an error.

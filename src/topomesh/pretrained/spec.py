@@ -11,7 +11,8 @@ The full config stored beside the state dict (``check_config``):
 
     network     the three part specs above
     data        res (training resolution), points ("samples" | "vertices"), num_points, samples,
-                eval_points, seed: how a mesh becomes the encoder's input (``data.*`` of the run)
+                eval_points, seed: how a mesh becomes the encoder's input (``data.*`` of the run);
+                optional samples_res (``data.prepare_types.samples_at``: more samples on finer grids)
     remesher    the Remesher settings but res and device (distance, eps, crossing_iters, ...: ``remesher.*``
                 of the run; resolution and device are chosen per call)
     metrics     keyword arguments of ``metrics.MetricSettings`` (``model.metrics`` of the run)
@@ -131,4 +132,7 @@ def check_config(config) -> dict:
         raise SpecError(f"config.default_res {config['default_res']!r} is not one of config.resolutions {list(ress)}")
     if not is_power_of_two(config["data"]["res"]):
         raise SpecError(f"config.data.res must be a power of two, got {config['data']['res']!r}")
+    sres = config["data"].get("samples_res")
+    if sres is not None and not is_power_of_two(sres):
+        raise SpecError(f"config.data.samples_res must be null or a power of two, got {sres!r}")
     return dict(config)

@@ -323,3 +323,16 @@ def update_provenance(path, changes: Mapping) -> int:
     except SpecError as exc:
         raise WeightsError(f"cannot update {path}: {exc}") from exc
     return _write(Path(path), _payload(obj["state_dict"], obj["config"], prov, obj["dtype"]))
+
+
+def update_data_settings(path, changes: Mapping) -> int:
+    """Merge ``changes`` into a weights file's ``config.data`` (how a mesh becomes the encoder's input,
+    e.g. ``{"samples_res": 64}``), checked as a config, keeping its tensors bit for bit; returns the
+    bytes written."""
+    obj = read_weights(path)
+    config = {**obj["config"], "data": {**obj["config"]["data"], **dict(changes)}}
+    try:
+        check_config(config)
+    except SpecError as exc:
+        raise WeightsError(f"cannot update {path}: {exc}") from exc
+    return _write(Path(path), _payload(obj["state_dict"], config, obj.get("provenance", {}), obj["dtype"]))
