@@ -73,10 +73,11 @@ def test_samples_sets_the_encoder_input_size(box, shipped_info):
     default, _ = prepare_input(box, shipped_info, 32)
     more, _ = prepare_input(box, shipped_info, 32, samples=3000)
     assert default.points.shape == (int(shipped_info.data["samples"]), 3) and more.points.shape == (3000, 3)
-    # finer than the shipped weights' samples_res (64), the default grows as res^2: 4x at 128
-    assert shipped_info.data["samples_res"] == 64
-    assert default_samples(shipped_info, 64) == shipped_info.data["samples"]
-    assert default_samples(shipped_info, 128) == 4 * shipped_info.data["samples"]
+    # finer than the shipped weights' samples_res (32, where the encoder first trained), the default
+    # grows as res^2: 4x at 64, 16x at 128
+    assert shipped_info.data["samples_res"] == 32
+    assert default_samples(shipped_info, 64) == 4 * shipped_info.data["samples"]
+    assert default_samples(shipped_info, 128) == 16 * shipped_info.data["samples"]
     assert bool(torch.isfinite(more.points).all()) and bool((more.points.abs() <= 1).all())
     with pytest.raises(ValueError, match="samples must be a positive integer"):
         prepare_input(box, shipped_info, 32, samples=2.5)

@@ -29,7 +29,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--res", type=int, default=None, help="grid resolution, e.g. 64 or 128 (default: the weights')")
     ap.add_argument("--samples", type=int, default=None,
                     help="surface samples the encoder reads (default: the weights' training count, scaled "
-                         "as res^2 above the weights' samples_res: 32768 at 128 with the shipped weights)")
+                         "as res^2 above the weights' samples_res: 32768 at 64, 131072 at 128 for the shipped weights)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
     ap.add_argument("--metrics", action="store_true", help="print CD, F1, F1-Sharp and ANC against the input")
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON (implies --metrics)")
