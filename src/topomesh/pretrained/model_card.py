@@ -10,7 +10,7 @@ Known provenance keys (all optional, plain values):
                      "wall_minutes", "shapes_seen", "curriculum": {...}, "optimizer": {...}, ...}
     reference       [{"mesh", "sha256", "res", "device", "metrics": {...}, "metrics_remeshed": {...}}]
                     (written by the export)
-    heldout         {"<res>": {"meshes": [...], "means": {...}, "per_mesh": {id: {...}}}} (the lead's evaluation)
+    heldout         {"<res>": {"meshes": [...], "means": {...}, "per_mesh": {id: {...}}, "samples": n}} (the lead's evaluation)
 """
 
 from __future__ import annotations
@@ -104,7 +104,8 @@ def model_card(info: WeightsInfo, size: int | None = None) -> str:
             # keys are "<res>" (held-out meshes) or "<res>_<what>", e.g. "32_training_items" (the gap)
             res_, _, what = str(res).partition("_")
             n = len(block.get('meshes', block.get('per_mesh', {})))
-            out += [f"At {res_}³ on {n} {what.replace('_', ' ') or 'held-out meshes'}:", "",
+            samples = f", {block['samples']:,} surface samples" if block.get("samples") else ""
+            out += [f"At {res_}³ on {n} {what.replace('_', ' ') or 'held-out meshes'}{samples}:", "",
                     *_table([{"": "mean", **means}], ("", *METRIC_COLUMNS)), ""]
     else:
         out += ["Not measured for this file yet.", ""]
