@@ -104,8 +104,8 @@ def model_card(info: WeightsInfo, size: int | None = None) -> str:
             # keys are "<res>" (held-out meshes) or "<res>_<what>", e.g. "32_training_items" (the gap)
             res_, _, what = str(res).partition("_")
             n = len(block.get('meshes', block.get('per_mesh', {})))
-            samples = f", {block['samples']:,} surface samples" if block.get("samples") else ""
-            out += [f"At {res_}³ on {n} {what.replace('_', ' ') or 'held-out meshes'}{samples}:", "",
+            samples = f" with {block['samples']:,} surface samples" if block.get("samples") else ""
+            out += [f"At {res_}³{samples} on {n} {what.replace('_', ' ') or 'held-out meshes'}:", "",
                     *_table([{"": "mean", **means}], ("", *METRIC_COLUMNS)), ""]
     else:
         out += ["Not measured for this file yet.", ""]
