@@ -10,7 +10,8 @@ Known provenance keys (all optional, plain values):
                      "wall_minutes", "shapes_seen", "curriculum": {...}, "optimizer": {...}, ...}
     reference       [{"mesh", "sha256", "res", "device", "metrics": {...}, "metrics_remeshed": {...}}]
                     (written by the export)
-    heldout         {"<res>": {"meshes": [...], "means": {...}, "per_mesh": {id: {...}}, "samples": n}} (the lead's evaluation)
+    heldout         {"<res>": {"meshes": [...], "means": {...}, "per_mesh": {id: {...}}, "samples": n}}
+                    (the lead's evaluation)
 """
 
 from __future__ import annotations
