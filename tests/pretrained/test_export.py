@@ -53,6 +53,7 @@ def test_checkpoint_exports_and_computes_what_the_checkpoint_computes(tiny_run, 
     for k in a:
         assert torch.equal(a[k], b[k]), k
     assert info.resolutions == [16, 32] and info.default_res == 16 and info.data["res"] == 16
+    assert "samples_res" not in info.data  # the run left data.samples_res null
     assert info.config["network"]["encoder"]["_target_"].startswith("topomesh.models.")
     prov = info.provenance
     assert prov["checkpoint"]["global_step"] == 30 and prov["training"]["data"]["res"] == 16
@@ -119,3 +120,12 @@ def test_trained_resolutions_count_the_stages_and_the_replayed_ones(tmp_path):
     cfg = compose_cfg("train", tmp_path, ["experiment=corpus_vae_cpu_128"])
     assert export_weights.trained_resolutions(cfg) == [32, 64, 128]
     assert export_weights.trained_resolutions(compose_cfg("train", tmp_path, ["experiment=corpus_vae_cpu_64"])) == [64]
+
+
+def test_a_run_with_samples_res_exports_it(tiny_run):
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(tiny_run / "config.yaml")
+    cfg.data.samples_res = 16
+    assert export_weights.weights_config(cfg)["data"]["samples_res"] == 16
+
