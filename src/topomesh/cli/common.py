@@ -177,12 +177,17 @@ def init_network(model, path: str) -> None:
         state = network_state(path)
     except (WeightsError, FileNotFoundError) as exc:
         raise ConfigError(f"init_weights: {exc}") from exc
-    own = model.net.state_dict()
-    bad = [k for k in own if k not in state or state[k].shape != own[k].shape] + [k for k in state if k not in own]
+    bad = _first_mismatch(model.net.state_dict(), state)
     if bad:
-        raise ConfigError(f"init_weights: {path} does not fit this model (first mismatch: {bad[0]})")
+        raise ConfigError(f"init_weights: {path} does not fit this model (first mismatch: {bad})")
     model.net.load_state_dict(state)
     log.info("network initialised from %s", path)
+
+
+def _first_mismatch(own: dict, state: dict) -> str | None:
+    """The first key that ``state`` lacks, has in another shape, or has beyond ``own``; None if they fit."""
+    bad = [k for k in own if k not in state or state[k].shape != own[k].shape] + [k for k in state if k not in own]
+    return bad[0] if bad else None
 
 
 # the generator's latent statistics come from the data it now trains on, not from the file it starts from
@@ -208,9 +213,9 @@ def _init_generator(model, path: str) -> None:
                           f"{list(gen.classes)} (same names in the same order needed)")
     own = {k: v for k, v in gen.state_dict().items() if k not in _DATA_BUFFERS}
     state = {k: v for k, v in state.items() if k not in _DATA_BUFFERS}
-    bad = [k for k in own if k not in state or state[k].shape != own[k].shape] + [k for k in state if k not in own]
+    bad = _first_mismatch(own, state)
     if bad:
-        raise ConfigError(f"init_weights: {path} does not fit this generator (first mismatch: {bad[0]})")
+        raise ConfigError(f"init_weights: {path} does not fit this generator (first mismatch: {bad})")
     gen.load_state_dict(state, strict=False)
     log.info("generator initialised from %s (trained at res %s; now res %d)", path,
              config["generator"].get("res"), gen.res)

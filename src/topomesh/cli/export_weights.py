@@ -92,8 +92,9 @@ def weights_config(cfg, resolutions=None, default_res: int | None = None) -> dic
     absent = [k for k in DATA_KEYS if data[k] is None and k != "num_points"]  # num_points: null = all points
     if absent:
         raise RunConfigError(f"the run config has no data.{absent[0]}")
-    if _plain(cfg, "data.samples_res", default=None) is not None:
-        data["samples_res"] = _plain(cfg, "data.samples_res")
+    samples_res = _plain(cfg, "data.samples_res", default=None)
+    if samples_res is not None:
+        data["samples_res"] = samples_res
     remesher = {k: v for k, v in (_plain(cfg, "remesher", default={}) or {}).items() if k not in PER_CALL_REMESHER}
     if not remesher:
         remesher = {k: v for k, v in (_plain(cfg, "data.remesher", default={}) or {}).items()

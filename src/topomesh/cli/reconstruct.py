@@ -59,7 +59,6 @@ def main(argv=None) -> int:
     from topomesh.cli.export_weights import RunConfigError
     from topomesh.pretrained.reconstruct import (
         check_output_suffix,
-        default_samples,
         reconstruct,
         save_latent,
         write_mesh,
@@ -110,7 +109,7 @@ def main(argv=None) -> int:
     except OSError as exc:
         return _fail(f"cannot write the output: {exc}")
     summary = {"input": str(src), "output": args.output, "weights": str(info.path), "res": rec.res,
-               "samples": int(args.samples or default_samples(info, rec.res)), "device": str(args.device),
+               "samples": rec.encoder_points, "device": str(args.device),
                "verts": int(rec.verts.shape[0]), "faces": int(rec.faces.shape[0]),
                "latent_voxels": int(rec.latent_coords.shape[0]), "open_edges": rec.open_edges,
                "added_voxels": rec.added_voxels, "seconds": rec.timings}

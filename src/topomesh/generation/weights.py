@@ -168,15 +168,13 @@ def checkpoint_generator(path) -> tuple[LatentGenerator, dict, dict]:
     (read with ``weights_only=True``)."""
     p = Path(path)
     ckpt = torch_load_safe(p)
-    if not isinstance(ckpt, dict) or "pytorch-lightning_version" not in ckpt:
-        raise WeightsError(f"{p}: not a Lightning checkpoint of a topomesh generator (no {CKPT_KEY!r} entry)")
     state, config = _checkpoint_parts(ckpt, p)
     return generator_from_state(config["generator"], state, p), config, checkpoint_meta(ckpt)
 
 
-def _checkpoint_parts(ckpt: dict, p: Path) -> tuple[dict, dict]:
+def _checkpoint_parts(ckpt, p: Path) -> tuple[dict, dict]:
     """(generator state, config) of a loaded ``LatentFlowModule`` checkpoint."""
-    if CKPT_KEY not in ckpt:
+    if not isinstance(ckpt, dict) or "pytorch-lightning_version" not in ckpt or CKPT_KEY not in ckpt:
         raise WeightsError(f"{p}: not a Lightning checkpoint of a topomesh generator (no {CKPT_KEY!r} entry)")
     config = _check_config(ckpt[CKPT_KEY], p)
     state = {k[len(CKPT_PREFIX):]: v for k, v in ckpt.get("state_dict", {}).items() if k.startswith(CKPT_PREFIX)}

@@ -66,6 +66,7 @@ class Reconstruction:
             the record), ``metrics`` and ``total``.
         open_edges: crossing edges of the decoder's own mesh that lacked a cell (its holes).
         added_voxels: voxels ``closing`` added to close them (0 without closing).
+        encoder_points: surface samples the encoder read.
     """
 
     verts: torch.Tensor
@@ -82,6 +83,7 @@ class Reconstruction:
     timings: dict = field(default_factory=dict)
     open_edges: int = 0
     added_voxels: int = 0
+    encoder_points: int = 0
 
     @property
     def is_empty(self) -> bool:
@@ -192,7 +194,7 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
     result = Reconstruction(verts=verts, faces=faces, dmc=dmc, remeshed=gt, latent_coords=z.coords[:, 1:].cpu(),
                             latent_feats=out.latent.mean.float().cpu(), latent_res=z.res, res=res,
                             remesh_fidelity=dict(rec.get("metrics", {})), open_edges=open_edges,
-                            added_voxels=added)
+                            added_voxels=added, encoder_points=int(sample.points.shape[0]))
     if metrics:
         settings = MetricSettings(**info.metrics)
         m = evaluate(verts.double(), faces, torch.from_numpy(np.asarray(in_verts, dtype=np.float64)),
