@@ -61,6 +61,15 @@ def test_a_picked_source_is_tested_whole_unless_told_otherwise(tmp_path, procedu
     assert cfg.data.num_test == 1
 
 
+def test_a_corpus_is_evaluated_without_preparing_its_training_items(tmp_path, procedural_run):
+    assert evaluated(tmp_path, procedural_run, []).data.source.get("prepare_splits") is None  # not a corpus
+    run = fake_run(tmp_path / "corpus", ["data=corpus"])
+    assert list(evaluated(tmp_path, run, []).data.source.prepare_splits) == ["test"]
+    cfg = evaluated(tmp_path, run, ["data=corpus", "data.source.test_split=train"])  # the train / held-out gap
+    assert list(cfg.data.source.prepare_splits) == ["test"] and cfg.data.source.test_split == "train"
+    assert evaluated(tmp_path, run, ["+data.source.prepare_splits=null"]).data.source.prepare_splits is None
+
+
 def test_a_source_option_and_its_keys_replace_the_source(tmp_path, procedural_run):
     meshes = tmp_path / "meshes"
     meshes.mkdir()

@@ -104,6 +104,26 @@ def test_test_split_swaps_the_training_items_into_the_test_loader(corpus, tmp_pa
     assert not any(r["id"].startswith("shared/") for r in records)  # held-out items never serve as training
 
 
+def test_prepare_splits_remeshes_only_the_scored_items_and_a_full_run_adds_the_rest(tmp_path, shared_meshes):
+    full = CorpusSource(corpus_sources(shared_meshes), val_fraction=0.2, test_fraction=0.2)
+    scored = CorpusSource(corpus_sources(shared_meshes), val_fraction=0.2, test_fraction=0.2,
+                          prepare_splits=["test"])
+    test_ids = {f"cad/{p.stem}" for p in (ProceduralSource(12, seed=0).mesh_folder(tmp_path)).glob("*.obj")
+                if full.split_of("cad", f"cad/{p.stem}") == "test"} | {"shared/fandisk", "shared/soup"}
+    assert 2 < len(test_ids) < 14
+    records = mf.read_manifest(scored.prepared_root(settings(), tmp_path, progress=False))
+    assert {r["id"] for r in records} == test_ids and all(r["eval_only"] and r["split"] == "test" for r in records)
+    # the cad source's own folder holds only its test items: nothing of train or val was remeshed
+    cad_root = ProceduralSource(12, seed=0).prepared_root(settings(), tmp_path, progress=False, select=lambda i: False)
+    assert {f"cad/{r['id']}" for r in mf.read_manifest(cad_root)} == {i for i in test_ids if i.startswith("cad/")}
+    parts = split_by_field(records)
+    assert {r["id"] for r in parts["train"]} == test_ids  # an evaluation corpus: its test items in every loader
+    # the training run afterwards prepares the rest into the same folders, and lists every split again
+    records = mf.read_manifest(full.prepared_root(settings(), tmp_path, progress=False))
+    assert len(records) == 12 + len(SHARED) and not any(r.get("eval_only") for r in records)
+    assert len(mf.read_manifest(cad_root)) == 12
+
+
 def test_corpus_config_errors():
     with pytest.raises(DataSourceError, match="at least one source"):
         CorpusSource({})
@@ -115,3 +135,8 @@ def test_corpus_config_errors():
         CorpusSource({"a": {"source": "cad"}})
     with pytest.raises(DataSourceError, match="test_split"):
         CorpusSource({"a": {"source": ProceduralSource(2)}}, test_split="holdout")
+    for bad in (["holdout"], []):
+        with pytest.raises(DataSourceError, match="prepare_splits must be"):
+            CorpusSource({"a": {"source": ProceduralSource(2)}}, prepare_splits=bad)
+    with pytest.raises(DataSourceError, match="so list 'test'"):
+        CorpusSource({"a": {"source": ProceduralSource(2)}}, prepare_splits=["val"])

@@ -4,6 +4,7 @@ _target_: topomesh.data.corpus.CorpusSource
 val_fraction: 0.02
 test_fraction: 0.05
 test_split: test   # "train": the test loader serves the training items (the train / held-out gap)
+prepare_splits: null   # or e.g. [test]: remesh and list only those splits' items (eval.py sets [test])
 sources:
   cad:
     weight: 1.0

@@ -14,6 +14,10 @@ and a ``data=<option>`` (or ``data/source=<option>``), which replaces the run's 
 option's while the run's other data settings (resolution, samples, ...) stay. The model comes from the
 checkpoint, so picking a model part (``decoder=...`` etc.) is an error; override single keys instead.
 
+On a corpus (``data=corpus``) only the items that the test loader serves are remeshed
+(``data.source.prepare_splits=[test]`` unless given): scoring the held-out split never prepares the
+training set.
+
 Runs ``trainer.test`` from the checkpoint (no training callbacks) and writes ``<out>/metrics.json``
 and the evaluation report ``<out>/test/report/report.md`` (renders, bar charts, per-mesh CSV).
 ``eval_resolutions=[32,64]`` (or ``trained``: every stage of the run's progressive schedule) also
@@ -53,6 +57,7 @@ TRAIN_SECTIONS = ("model", "data", "remesher", "seed")
 # config groups that fill model.*: the checkpoint's weights belong to the run's choice
 MODEL_GROUPS = ("model", "encoder", "latent", "decoder", "loss")
 SOURCE_GROUPS = ("data", "data/source")
+CORPUS_TARGET = "topomesh.data.corpus.CorpusSource"
 
 
 def train_config_of(ckpt: Path) -> Path | None:
@@ -163,6 +168,16 @@ def score_every_item(cfg: DictConfig, overrides: list[str]) -> None:
             cfg.data.num_test = None
 
 
+def prepare_scored_split(cfg: DictConfig, overrides: list[str]) -> None:
+    """A corpus remeshes only the items that the test loader serves (``data.source.prepare_splits``:
+    [test], unless given): scoring the held-out items never prepares the training set."""
+    source = cfg.data.get("source")
+    given = {override_key(o) for o in split_overrides(overrides)[1]}
+    if source is not None and source.get("_target_") == CORPUS_TARGET and "data.source.prepare_splits" not in given:
+        with open_dict(cfg):
+            cfg.data.source.prepare_splits = ["test"]
+
+
 def eval_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     """The config that evaluating ``cfg.ckpt_path`` runs: the training run's settings applied (when
     ``use_train_config``), ``eval_resolutions`` resolved to a list of resolutions (or null), and no
@@ -172,6 +187,7 @@ def eval_config(cfg: DictConfig, overrides: list[str]) -> DictConfig:
     if cfg.get("use_train_config", True):
         cfg = apply_train_config(cfg, overrides)
     score_every_item(cfg, overrides)
+    prepare_scored_split(cfg, overrides)
     with open_dict(cfg):
         cfg.eval_resolutions = ress or None
         cfg.callbacks = None
@@ -203,6 +219,7 @@ def weights_eval_config(cfg: DictConfig, overrides: list[str], info) -> DictConf
         cfg.eval_resolutions = ress or None
         cfg.callbacks = None
     score_every_item(cfg, overrides)
+    prepare_scored_split(cfg, overrides)
     return cfg
 
 

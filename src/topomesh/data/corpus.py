@@ -21,11 +21,12 @@ no item of it ever enters training. ``weight`` oversamples a source's training i
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import json
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from topomesh.data import manifest as mf
@@ -80,9 +81,9 @@ class PyBulletSource(DataSource):
             files = files[:limit]
         self.files = files
 
-    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True) -> Path:
+    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True, select=None) -> Path:
         return prepare_cached(self.root, settings, cache_dir, f"pybullet-n{len(self.files)}", workers=workers,
-                              progress=progress, include=self.files)
+                              progress=progress, include=self.files, select=select)
 
     def describe(self) -> str:
         return f"pybullet random objects ({len(self.files)})"
@@ -106,10 +107,14 @@ class CorpusSource(DataSource):
             or "train" / "val" to score a model on those (the train / held-out gap). Such a corpus is for
             evaluation only: its records say so (``eval_only``), it lists only that split's items (as
             "test"), and the held-out items (the shared meshes among them) are left out altogether.
+        prepare_splits: None (every split), or the splits (as served: "train", "val", "test") whose
+            items are remeshed and listed; the others are neither. Without "train" the corpus is for
+            evaluation only (``eval_only`` records): ``eval.py`` passes ["test"], so scoring the held-out
+            items never remeshes the training set.
     """
 
     def __init__(self, sources: Mapping, val_fraction: float = 0.02, test_fraction: float = 0.05,
-                 test_split: str = "test"):
+                 test_split: str = "test", prepare_splits: Sequence[str] | None = None):
         if not sources:
             raise DataSourceError("data.source.sources: a corpus needs at least one source")
         if not (0 <= val_fraction < 1 and 0 <= test_fraction < 1 and val_fraction + test_fraction < 1):
@@ -138,6 +143,17 @@ class CorpusSource(DataSource):
         if test_split not in SPLITS:
             raise DataSourceError(f"data.source.test_split must be one of {SPLITS}, got {test_split!r}")
         self.test_split = test_split
+        if prepare_splits is not None:
+            prepare_splits = [prepare_splits] if isinstance(prepare_splits, str) else list(prepare_splits)
+            bad = [s for s in prepare_splits if s not in SPLITS]
+            if bad or not prepare_splits:
+                raise DataSourceError(f"data.source.prepare_splits must be null or a non-empty list of {SPLITS}, "
+                                      f"got {prepare_splits!r}")
+            if "train" not in prepare_splits and "test" not in prepare_splits:
+                raise DataSourceError(f"data.source.prepare_splits={prepare_splits!r}: without 'train' the corpus "
+                                      "is for evaluation and serves its 'test' items, so list 'test'")
+            prepare_splits = sorted(set(prepare_splits), key=SPLITS.index)
+        self.prepare_splits = prepare_splits
         self.val_fraction, self.test_fraction = float(val_fraction), float(test_fraction)
 
     def split_of(self, name: str, item_id: str) -> str:
@@ -146,6 +162,16 @@ class CorpusSource(DataSource):
         if self.test_split == "test":
             return split
         return "test" if split == self.test_split else None  # evaluation only: that split alone
+
+    def wanted(self, name: str, item_id: str) -> bool:
+        """Whether source ``name``'s item ``item_id`` (its own id) is prepared and listed."""
+        split = self.split_of(name, f"{name}/{item_id}")
+        return split is not None and (self.prepare_splits is None or split in self.prepare_splits)
+
+    @property
+    def eval_only(self) -> bool:
+        """Nothing may train on this corpus: it serves another split as "test", or leaves "train" out."""
+        return self.test_split != "test" or (self.prepare_splits is not None and "train" not in self.prepare_splits)
 
     def copies(self, name: str, item_id: str) -> int:
         """How many times a training item of source ``name`` is listed per epoch (its weight)."""
@@ -158,11 +184,15 @@ class CorpusSource(DataSource):
         cache_dir = Path(cache_dir)
         prepared = []
         for name, e in self.entries.items():
-            root = Path(e["source"].prepared_root(settings, cache_dir, workers=workers, progress=progress))
-            prepared.append((name, root, mf.read_manifest(root)))
+            select = None if self.prepare_splits is None and self.test_split == "test" else \
+                functools.partial(self.wanted, name)
+            root = Path(e["source"].prepared_root(settings, cache_dir, workers=workers, progress=progress,
+                                                  select=select))
+            prepared.append((name, root, [r for r in mf.read_manifest(root) if self.wanted(name, str(r["id"]))]))
         key = hashlib.sha256(json.dumps([[n, r.name, len(recs)] for n, r, recs in prepared], sort_keys=True).encode()
                              + json.dumps([self.val_fraction, self.test_fraction, self.test_split,
-                                           {n: [e["weight"], e["split"]] for n, e in self.entries.items()}],
+                                           {n: [e["weight"], e["split"]] for n, e in self.entries.items()}]
+                                          + ([self.prepare_splits] if self.prepare_splits is not None else []),
                                           sort_keys=True).encode()).hexdigest()[:16]
         out = cache_dir / "prepared" / "corpus" / f"r{settings.res}-{key}"
         out_records = []
@@ -170,12 +200,9 @@ class CorpusSource(DataSource):
             src = self.entries[name]["source"]
             for r in records:
                 cid = f"{name}/{r['id']}"
-                split = self.split_of(name, cid)
-                if split is None:
-                    continue
-                rec = dict(r, id=cid, corpus=name, label=label_of(name, src, str(r["id"])), split=split,
-                           copies=self.copies(name, cid))
-                if self.test_split != "test":
+                rec = dict(r, id=cid, corpus=name, label=label_of(name, src, str(r["id"])),
+                           split=self.split_of(name, cid), copies=self.copies(name, cid))
+                if self.eval_only:
                     rec["eval_only"] = True
                 for k in ("dmc", "samples"):
                     rec[k] = os.path.relpath(root / r[k], out)
@@ -192,7 +219,7 @@ class CorpusSource(DataSource):
 
 def split_by_field(records: list[dict]) -> dict[str, list[dict]]:
     """The splits of a corpus manifest: by each record's ``split``, training items repeated by ``copies``.
-    An evaluation-only corpus (``CorpusSource.test_split`` != "test") serves its items as every split:
+    An evaluation-only corpus (``CorpusSource.eval_only``) serves its "test" items as every split:
     nothing trains on it, and the loaders of a Lightning test run need some item in each."""
     parts: dict[str, list[dict]] = {s: [] for s in SPLITS}
     for r in records:

@@ -18,7 +18,7 @@ import fnmatch
 import json
 import re
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -144,20 +144,24 @@ def load_state(out: Path, settings: PrepareSettings) -> tuple[dict[str, dict], l
 
 def prepare_dataset(src, out, settings: PrepareSettings, *, workers: int = 1, backend: str = "local",
                     retry_failed: bool = False, limit: int | None = None, progress: bool = True,
-                    include: Sequence[str] | None = None) -> PrepareReport:
-    """Prepare every item of ``src`` (those matching ``include``, see ``discover``) into ``out`` (see the
-    module docstring)."""
+                    include: Sequence[str] | None = None,
+                    select: Callable[[str], bool] | None = None) -> PrepareReport:
+    """Prepare every item of ``src`` (those matching ``include``, see ``discover``; of them, those whose
+    id ``select`` accepts) into ``out`` (see the module docstring). Items prepared earlier stay listed
+    whatever ``select`` says, so a later run with a wider ``select`` only adds the rest."""
     out = Path(out)
     # a second run on the same folder waits, then finds the items done (and keeps its partial files)
     with folder_lock(out):
         return _prepare_locked(src, out, settings, workers=workers, backend=backend, retry_failed=retry_failed,
-                               limit=limit, progress=progress, include=include)
+                               limit=limit, progress=progress, include=include, select=select)
 
 
 def _prepare_locked(src, out: Path, settings: PrepareSettings, *, workers, backend, retry_failed, limit, progress,
-                    include) -> PrepareReport:
+                    include, select) -> PrepareReport:
     t0 = time.perf_counter()
     items = discover(src, include)
+    if select is not None:
+        items = [it for it in items if select(it.id)]
     if limit is not None:
         items = items[:limit]
     good, dropped = load_state(out, settings)

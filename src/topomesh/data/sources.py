@@ -17,7 +17,7 @@ import hashlib
 import json
 import os
 from abc import ABC, abstractmethod
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 from topomesh.data import manifest as mf
@@ -51,13 +51,16 @@ def settings_digest(settings: PrepareSettings) -> str:
 
 
 def prepare_cached(folder: Path, settings: PrepareSettings, cache_dir: Path, name: str, *, workers: int = 0,
-                   progress: bool = True, include: Sequence[str] | None = None) -> Path:
-    """Prepare the meshes of ``folder`` (those matching the glob patterns ``include``) into
-    ``cache_dir/prepared/<name>-r<res>-<distance>-<key>`` (key: the selected files' content digest and
-    the settings' identity) and return that folder."""
+                   progress: bool = True, include: Sequence[str] | None = None,
+                   select: Callable[[str], bool] | None = None) -> Path:
+    """Prepare the meshes of ``folder`` (those matching the glob patterns ``include``; of them, the item
+    ids that ``select`` accepts) into ``cache_dir/prepared/<name>-r<res>-<distance>-<key>`` (key: the
+    selected files' content digest and the settings' identity, not ``select``: a later call with
+    another ``select`` adds to the same folder) and return that folder."""
     key = hashlib.sha256((folder_digest(folder, include) + settings_digest(settings)).encode()).hexdigest()[:16]
     out = Path(cache_dir) / "prepared" / f"{name}-r{settings.res}-{settings.distance}-{key}"
-    report = prepare_dataset(folder, out, settings, workers=workers, progress=progress, include=include)
+    report = prepare_dataset(folder, out, settings, workers=workers, progress=progress, include=include,
+                             select=select)
     if report.total and report.failed == report.total - report.skipped and not mf.read_manifest(out):
         failures = mf.current_failures(out, set())
         first = next(iter(failures.values()), {})
@@ -71,8 +74,9 @@ class DataSource(ABC):
 
     @abstractmethod
     def prepared_root(self, settings: PrepareSettings, cache_dir: Path, *, workers: int = 0,
-                      progress: bool = True) -> Path:
-        """The prepared folder for ``settings`` (prepared now if needed)."""
+                      progress: bool = True, select: Callable[[str], bool] | None = None) -> Path:
+        """The prepared folder for ``settings`` (prepared now if needed). ``select``: prepare only the
+        items whose id it accepts (None: all); the folder may still list others prepared earlier."""
 
     def describe(self) -> str:
         return type(self).__name__
@@ -105,9 +109,10 @@ class ProceduralSource(DataSource):
         write_cad_shapes(folder, self.num_shapes, self.seed, self.kinds)
         return folder
 
-    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True) -> Path:
+    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True, select=None) -> Path:
         return prepare_cached(self.mesh_folder(cache_dir), settings, cache_dir,
-                              f"procedural-s{self.seed}-n{self.num_shapes}", workers=workers, progress=progress)
+                              f"procedural-s{self.seed}-n{self.num_shapes}", workers=workers, progress=progress,
+                              select=select)
 
     def describe(self) -> str:
         return f"procedural ({self.num_shapes} shapes, seed {self.seed})"
@@ -125,9 +130,9 @@ class MeshFolderSource(DataSource):
             include = [include]
         self.include = None if include is None else [str(g) for g in include]
 
-    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True) -> Path:
+    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True, select=None) -> Path:
         return prepare_cached(self.root, settings, cache_dir, f"folder-{self.root.name}", workers=workers,
-                              progress=progress, include=self.include)
+                              progress=progress, include=self.include, select=select)
 
     def describe(self) -> str:
         return f"mesh folder {self.root}" + (f" ({', '.join(self.include)})" if self.include else "")
@@ -146,7 +151,7 @@ class PreparedSource(DataSource):
             raise DataSourceError(f"data.source.root: {self.root} has no {mf.MANIFEST}; prepare it first with "
                                   f"topomesh-prepare, or use data=mesh_folder for a folder of meshes")
 
-    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True) -> Path:
+    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True, select=None) -> Path:
         path = self.root / mf.SETTINGS
         if path.is_file():
             try:
@@ -254,9 +259,9 @@ class Thingi10KSource(DataSource):
                 write_obj(p, v, f)
         return folder
 
-    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True) -> Path:
+    def prepared_root(self, settings, cache_dir, *, workers=0, progress=True, select=None) -> Path:
         return prepare_cached(self.mesh_folder(cache_dir), settings, cache_dir, f"thingi10k-{self.variant}",
-                              workers=workers, progress=progress)
+                              workers=workers, progress=progress, select=select)
 
     def describe(self) -> str:
         return f"Thingi10K ({self.variant}, local copy {self.extract_dir})"
