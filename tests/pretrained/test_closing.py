@@ -3,6 +3,7 @@ comes back watertight and keeps the vertices of every voxel whose case did not c
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 from tests.helpers import assert_valid_mesh
@@ -54,6 +55,43 @@ def test_removed_cells_are_closed_watertight_keeping_the_decoded_vertices(device
         # the removed cells had all their corners predicted: closing puts back the surface cells among
         # them, so the mesh has the triangles of the grid before the removal
         assert closed.faces.shape == _decoded(sdf, device)[2].faces.shape
+
+
+def _area_volume(verts: torch.Tensor, faces: torch.Tensor) -> tuple[float, float]:
+    a, b, c = (verts[faces[:, i]].double() for i in range(3))
+    area = 0.5 * torch.linalg.cross(b - a, c - a).norm(dim=1).sum()
+    return float(area), float((a * torch.linalg.cross(b, c)).sum() / 6.0)
+
+
+def test_a_hole_in_a_thin_band_is_patched_without_flooding_the_interior(device):
+    """The decoder's band is one voxel thick over a solid 10 voxels thick, and a patch of it is gone.
+    The flood fill alone enters the solid through the hole and lines the whole band with an inner
+    wall (radius 0); taking the nearest predicted corner's side first patches just the hole."""
+    res = 24
+
+    def sdf(p):
+        return shapes.box(p, half=(0.7, 0.7, 0.45))
+
+    full = shapes.band_coords(sdf, res, width=0.0).to(device)
+    hole = (full[:, 2] >= full[:, 2].max() - 1) & ((full[:, :2] - res / 2).abs() < 4).all(dim=1)
+    want = None
+    for coords in (full, full[~hole]):
+        grid = SparseGrid.from_coords(coords, res)
+        s = shapes.sample_corners(grid, sdf)
+        mesh = flexicubes(grid, occ=s < 0, u=s.abs())
+        closed = close_decoded(grid, s < 0, mesh)[0].to_mesh()
+        assert_valid_mesh(closed.verts, closed.faces, watertight=True)
+        if want is None:
+            want = _area_volume(closed.verts, closed.faces)
+            continue
+        assert mesh.topology.num_open_edges > 0
+        area, volume = _area_volume(closed.verts, closed.faces)
+        assert abs(area / want[0] - 1) < 0.01 and abs(volume / want[1] - 1) < 0.01
+        leaked = close_decoded(grid, s < 0, mesh, radius=0)[0].to_mesh()
+        area0, volume0 = _area_volume(leaked.verts, leaked.faces)
+        assert area0 > 1.5 * want[0] and volume0 < 0.5 * want[1]  # the hollow shell that the flood alone gives
+    with pytest.raises(ValueError, match="radius"):
+        close_decoded(grid, s < 0, mesh, radius=-1)
 
 
 def test_nothing_decoded_gives_an_empty_record(device):

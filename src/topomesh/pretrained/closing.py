@@ -3,13 +3,18 @@ where it drops a cell of a sign-changing grid edge, DMC has no quad there (``num
 
 ``close_decoded`` first gives every lattice corner an occupancy: the decoder's at the corners it
 predicted, and for the others the remesher's rule: outside if reachable from the lattice boundary
-through corners that are not predicted inside (``remesh.bitgrid.flood_fill``), else inside (the
-interior that the decoder's band of voxels encloses). Inside corners on the lattice boundary are set
-outside first: their outward edges can have no cells. It then adds the missing cells of every
-crossing edge until none lacks a cell. A closed occupancy on every cell of every crossing edge is
-what makes DMC watertight. Voxels whose case and ambiguity rule are unchanged keep the decoder's
-vertices and quad splits; the added ones (and any whose case or rule changed) get FlexiCubes'
-default placement (edge midpoints, equal weights). Tensors stay on the input's device.
+through corners that are not inside (``remesh.bitgrid.flood_fill``), else inside (the interior that
+the decoder's band of voxels encloses). Here "inside" is the predicted inside corners and the corners
+nearer to one of them than to any predicted outside corner (in 6-connected steps, at most ``radius``
+of them; a tie counts as outside, so a patched hole does not bulge). Without that margin the flood
+leaks through every hole of the band into the solid's interior, and the cells added there become a
+second, inner wall: on a 128^3 plate 8 voxels thick it doubled the area, and the inner wall showed
+through the outer one. Inside corners on the lattice boundary are set outside first: their outward
+edges can have no cells. It then adds the missing cells of every crossing edge until none lacks a
+cell. A closed occupancy on every cell of every crossing edge is what makes DMC watertight. Voxels
+whose case and ambiguity rule are unchanged keep the decoder's vertices and quad splits; the added
+ones (and any whose case or rule changed) get FlexiCubes' default placement (edge midpoints, equal
+weights). Tensors stay on the input's device.
 """
 
 from __future__ import annotations
@@ -26,23 +31,32 @@ from topomesh.remesh import bitgrid
 from topomesh.utils.warp_setup import init_warp
 
 MAX_ROUNDS = 64
+RADIUS = 16  # lattice steps: holes up to about twice as wide close without a leak (2 left some at 128^3)
 
 
 class LatticeOccupancy:
     """Occupancy of every lattice corner from a decoded grid's corner occupancy (module docstring)."""
 
-    def __init__(self, grid: SparseGrid, occ: torch.Tensor):
+    def __init__(self, grid: SparseGrid, occ: torch.Tensor, radius: int = RADIUS):
+        if isinstance(radius, bool) or int(radius) != radius or radius < 0:
+            raise ValueError(f"radius must be a whole number of lattice steps >= 0, got {radius!r}")
         res = self.res = grid.res
         self.keys = point_keys(grid.corners, res)  # ascending: corners are sorted by key
         boundary = ((grid.corners == 0) | (grid.corners == res)).any(dim=1)
         self.occ = occ & ~boundary
         init_warp()
-        self.layout = bitgrid.Layout(res)
+        layout = self.layout = bitgrid.Layout(res)
         dev = str(grid.device)
         with _warp_stream(grid.device):
-            blocked = self.layout.zeros(dev)
-            bitgrid.set_points(self.layout, blocked, grid.corners[self.occ])
-            self.reach, _ = bitgrid.flood_fill(self.layout, blocked)
+            inside, outside = layout.zeros(dev), layout.zeros(dev)
+            bitgrid.set_points(layout, inside, grid.corners[self.occ])
+            bitgrid.set_points(layout, outside, grid.corners[~self.occ])
+            blocked = inside
+            for _ in range(radius):  # one step: corners the inside reaches now and the outside does not
+                inside, outside = bitgrid.dilate6(layout, inside), bitgrid.dilate6(layout, outside)
+                blocked = bitgrid.union(layout, blocked, bitgrid.minus(layout, inside, outside))
+            bitgrid.clear_boundary(layout, blocked)
+            self.reach, _ = bitgrid.flood_fill(layout, blocked)
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """(M,) bool occupancy of lattice points (M, 3) in [0, res]."""
@@ -86,12 +100,14 @@ def _vertex_table(mesh: DMCMesh) -> torch.Tensor:
     return table
 
 
-def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh) -> tuple[DMCGrid, int]:
+def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh, radius: int = RADIUS) -> tuple[DMCGrid, int]:
     """A watertight DMC record of a decoded shape (module docstring).
 
     Args:
         grid: the decoded sparse grid (N voxels, C corners).  occ: (C,) bool its corner occupancy.
         mesh: its inference mesh (2 triangles per quad) in grid units.
+        radius: how far (lattice steps) a corner the decoder did not predict takes the side of its
+            nearest predicted corner before the flood fill decides; 0: the flood fill alone.
     Returns:
         (record, added): the closed ``DMCGrid`` in grid units (origin 0, voxel size 1) and the number
         of voxels added.
@@ -104,7 +120,7 @@ def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh) -> tuple[D
         return DMCGrid(res=res, coords=grid.coords, corner_occ=torch.zeros((0, 8), dtype=torch.bool, device=dev),
                        verts=torch.zeros((0, T.MAX_GROUPS, 3), device=dev),
                        split_bits=torch.zeros((0, 3), dtype=torch.bool, device=dev)), 0
-    lattice = LatticeOccupancy(grid, occ)
+    lattice = LatticeOccupancy(grid, occ, radius)
     coords = grid.coords
     for _ in range(MAX_ROUNDS):
         g = SparseGrid.from_coords(coords, res, validate=False)
