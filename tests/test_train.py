@@ -94,6 +94,24 @@ def test_test_from_saved_checkpoint_returns_the_metrics(smoke_run, tmp_path, cac
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["test/f1"] == pytest.approx(out["test/f1"])
 
 
+def test_eval_scores_the_closed_meshes_unless_told_otherwise(smoke_run, tmp_path, cache_dir):
+    """model.close_holes (default true): the exported and scored predictions are watertight, as
+    topomesh-reconstruct writes them; false keeps the decoder's mesh, open where it pruned a cell."""
+    import trimesh
+
+    run, _, _ = smoke_run
+    open_edges = {}
+    for close in (True, False):
+        out_dir = tmp_path / str(close)
+        overrides = [f"ckpt_path={run / 'checkpoints' / 'last.ckpt'}", f"model.close_holes={close}", *QUIET]
+        run_eval(compose_cfg("eval", out_dir, overrides, cache=cache_dir), overrides)
+        preds = [trimesh.load(p, process=False) for p in sorted((out_dir / "run" / "test" / "pred").glob("*.obj"))]
+        assert preds
+        open_edges[close] = sum(int((trimesh.grouping.group_rows(m.edges_sorted, require_count=1)).size)
+                                for m in preds)
+    assert open_edges[True] == 0 and open_edges[False] > 0
+
+
 def test_eval_with_the_training_experiment_reproduces_the_test_metrics(smoke_run, tmp_path, cache_dir):
     """python eval.py experiment=smoke ckpt_path=<a smoke run>: the overrides it trained with evaluate too."""
     run, metrics, _ = smoke_run

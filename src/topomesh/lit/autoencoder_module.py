@@ -39,6 +39,7 @@ from topomesh.metrics import METRIC_KEYS, MeshMetrics
 from topomesh.models.autoencoder import AutoencoderOutput, MeshAutoencoder
 from topomesh.models.compile import compile_dense_parts
 from topomesh.models.sparse.conv import set_sparse_conv_impl
+from topomesh.pretrained.closing import close_decoded
 from topomesh.render import png_bytes
 
 NETWORK_PARTS = ("encoder", "latent", "decoder")
@@ -78,6 +79,9 @@ class TopoVAE(L.LightningModule):
         frozen: network parts kept fixed (``"encoder"``, ``"latent"``, ``"decoder"``): left out of the
             optimizer and of autograd. Freezing encoder and latent fine-tunes the decoder alone and keeps
             the latent space, so a generator trained on the latents still fits (``latent_cache.latent_space_digest``).
+        close_holes: validation and test score (and export) each decoded mesh with the holes closed
+            where the pruning dropped a cell of a crossing edge (``pretrained.closing``: watertight, what
+            ``topomesh-reconstruct`` writes); False: the decoder's mesh as it is, open there.
     Mixed precision comes from the trainer (``trainer.precision=bf16-mixed``): autocast then covers
     the network, while the decoder's mesh extraction and the losses run in float32.
     """
@@ -87,7 +91,8 @@ class TopoVAE(L.LightningModule):
                  scheduler_interval: str = "step", teacher_forcing_ratio: float = 1.0, gt_pruning: bool = True,
                  gt_band: int = 0, metrics: Mapping | None = None, num_renders: int = 2, render_size: int = 256,
                  export_glb: bool = True, seed: int = 0, sparse_conv_impl: str = "gather_gemm",
-                 batched_extraction: bool = True, compile: bool = False, frozen: Sequence[str] = ()):
+                 batched_extraction: bool = True, compile: bool = False, frozen: Sequence[str] = (),
+                 close_holes: bool = True):
         super().__init__()
         # plain containers only, so that checkpoints load with torch.load(weights_only=True)
         metrics = {str(k): v for k, v in dict(metrics or {}).items()}
@@ -113,6 +118,7 @@ class TopoVAE(L.LightningModule):
         # eval loss means as metrics (sums over the ranks), so that DDP padding repeats can be left out
         self.val_loss_mean, self.test_loss_mean = MeanMetric(), MeanMetric()
         self.num_renders, self.render_size, self.export_glb, self.seed = num_renders, render_size, export_glb, seed
+        self.close_holes = bool(close_holes)
         self._renders: list[tuple[str, tuple, tuple]] = []
         # log-key prefix and export folder of the test step; multi-resolution evaluation sets
         # ``test_res<r>`` for each resolution it decodes at
@@ -167,7 +173,11 @@ class TopoVAE(L.LightningModule):
         pairs = []
         for shape, gt, item in zip(out.decoded.shapes, batch.gts, batch.ids, strict=True):
             gm = gt.to_mesh()
-            pred = (shape.mesh.verts.detach(), shape.mesh.faces)
+            if self.close_holes:
+                closed = close_decoded(shape.grid, shape.occ, shape.mesh)[0].to_mesh()
+                pred = (closed.verts, closed.faces)
+            else:
+                pred = (shape.mesh.verts.detach(), shape.mesh.faces)
             metric.update(pred[0], pred[1], gm.verts, gm.faces)
             # exports in the input mesh's coordinates (a similarity of grid units: the metrics, which
             # normalise by the GT's bounding box, are the same in either frame)
