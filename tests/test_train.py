@@ -94,9 +94,10 @@ def test_test_from_saved_checkpoint_returns_the_metrics(smoke_run, tmp_path, cac
     assert json.loads((tmp_path / "run" / "metrics.json").read_text())["test/f1"] == pytest.approx(out["test/f1"])
 
 
-def test_eval_scores_the_closed_meshes_unless_told_otherwise(smoke_run, tmp_path, cache_dir):
-    """model.close_holes (default true): the exported and scored predictions are watertight, as
-    topomesh-reconstruct writes them; false keeps the decoder's mesh, open where it pruned a cell."""
+def test_eval_scores_the_closed_meshes_when_told(smoke_run, tmp_path, cache_dir):
+    """model.close_holes=true: the exported and scored predictions are watertight, as
+    topomesh-reconstruct writes them; false (the default) keeps the decoder's mesh, open where it
+    pruned a cell."""
     import trimesh
 
     run, _, _ = smoke_run

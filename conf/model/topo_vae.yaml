@@ -19,9 +19,9 @@ metrics:
   sharp_points: 4096
   tau: 0.02
   seed: 0
-# validation and test score the meshes with their holes closed (watertight, what topomesh-reconstruct
-# writes); false: the decoder's own mesh, open where its pruning dropped a cell of a crossing edge
-close_holes: true
+# validation and test score the decoder's own mesh (open where its pruning dropped a cell of a crossing
+# edge); true: with those holes closed (watertight, as topomesh-reconstruct writes it)
+close_holes: false
 num_renders: 2
 render_size: 256
 export_glb: true

@@ -18,8 +18,8 @@ On a corpus (``data=corpus``) only the items that the test loader serves are rem
 (``data.source.prepare_splits=[test]`` unless given): scoring the held-out split never prepares the
 training set.
 
-It scores the meshes that ``topomesh-reconstruct`` writes, holes closed (``model.close_holes=false``:
-the decoder's own mesh, open where its pruning dropped a cell of a crossing edge).
+It scores the decoder's own meshes, open where its pruning dropped a cell of a crossing edge
+(``model.close_holes=true``: with those holes closed, as ``topomesh-reconstruct`` writes them).
 
 Runs ``trainer.test`` from the checkpoint (no training callbacks) and writes ``<out>/metrics.json``
 and the evaluation report ``<out>/test/report/report.md`` (renders, bar charts, per-mesh CSV).
@@ -232,7 +232,7 @@ def weights_model(cfg: DictConfig, net):
 
     return TopoVAE(net.encoder, net.latent, net.decoder, loss=hydra.utils.instantiate(cfg.model.loss),
                    metrics=OmegaConf.to_container(cfg.model.metrics, resolve=True), num_renders=0,
-                   export_glb=False, seed=int(cfg.seed), close_holes=bool(cfg.model.get("close_holes", True)))
+                   export_glb=False, seed=int(cfg.seed), close_holes=bool(cfg.model.get("close_holes", False)))
 
 
 def run_eval(cfg: DictConfig, overrides: list[str] | None = None) -> dict[str, float]:

@@ -92,7 +92,7 @@ class TopoVAE(L.LightningModule):
                  gt_band: int = 0, metrics: Mapping | None = None, num_renders: int = 2, render_size: int = 256,
                  export_glb: bool = True, seed: int = 0, sparse_conv_impl: str = "gather_gemm",
                  batched_extraction: bool = True, compile: bool = False, frozen: Sequence[str] = (),
-                 close_holes: bool = True):
+                 close_holes: bool = False):
         super().__init__()
         # plain containers only, so that checkpoints load with torch.load(weights_only=True)
         metrics = {str(k): v for k, v in dict(metrics or {}).items()}
