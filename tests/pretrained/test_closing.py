@@ -65,8 +65,8 @@ def _area_volume(verts: torch.Tensor, faces: torch.Tensor) -> tuple[float, float
 
 def test_a_hole_in_a_thin_band_is_patched_without_flooding_the_interior(device):
     """The decoder's band is one voxel thick over a solid 10 voxels thick, and a patch of it is gone.
-    The flood fill alone enters the solid through the hole and lines the whole band with an inner
-    wall (radius 0); taking the nearest predicted corner's side first patches just the hole."""
+    A flood fill from the lattice boundary enters the solid through the hole and lines the whole band
+    with an inner wall (1.7 times the area, a hollow shell); the ray vote patches just the hole."""
     res = 24
 
     def sdf(p):
@@ -87,11 +87,9 @@ def test_a_hole_in_a_thin_band_is_patched_without_flooding_the_interior(device):
         assert mesh.topology.num_open_edges > 0
         area, volume = _area_volume(closed.verts, closed.faces)
         assert abs(area / want[0] - 1) < 0.01 and abs(volume / want[1] - 1) < 0.01
-        leaked = close_decoded(grid, s < 0, mesh, radius=0)[0].to_mesh()
-        area0, volume0 = _area_volume(leaked.verts, leaked.faces)
-        assert area0 > 1.5 * want[0] and volume0 < 0.5 * want[1]  # the hollow shell that the flood alone gives
-    with pytest.raises(ValueError, match="radius"):
-        close_decoded(grid, s < 0, mesh, radius=-1)
+    for bad in (0, 7, 2.5, True):
+        with pytest.raises(ValueError, match="min_votes"):
+            close_decoded(grid, s < 0, mesh, min_votes=bad)
 
 
 def test_nothing_decoded_gives_an_empty_record(device):

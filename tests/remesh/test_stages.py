@@ -56,24 +56,6 @@ def test_dilation_matches_scipy(res, rad):
     np.testing.assert_array_equal(got, ref)
 
 
-@pytest.mark.parametrize("res", [31, 40])
-def test_set_operations_match_numpy(res):
-    """dilate6 (the 6-connected neighbours), union, minus and clear_boundary, across word borders (31: a
-    row of exactly 32 bits; 40: two words a row)."""
-    layout = bitgrid.Layout(res)
-    rng = np.random.default_rng(res)
-    a, b = (rng.random((res + 1,) * 3) < d for d in (0.01, 0.3))
-    wa, wb = _words_from_dense(layout, a, "cpu"), _words_from_dense(layout, b, "cpu")
-    cross = ndimage.generate_binary_structure(3, 1)
-    np.testing.assert_array_equal(_dense(layout, bitgrid.dilate6(layout, wa)), ndimage.binary_dilation(a, cross))
-    np.testing.assert_array_equal(_dense(layout, bitgrid.union(layout, wa, wb)), a | b)
-    np.testing.assert_array_equal(_dense(layout, bitgrid.minus(layout, wb, wa)), b & ~a)
-    bitgrid.clear_boundary(layout, wb)
-    inner = np.zeros_like(b)
-    inner[1:-1, 1:-1, 1:-1] = True
-    np.testing.assert_array_equal(_dense(layout, wb), b & inner)
-
-
 @pytest.mark.parametrize(("res", "density"), [(33, 0.3), (40, 0.25), (63, 0.2)])
 def test_flood_fill_matches_connected_components(res, density):
     layout = bitgrid.Layout(res)

@@ -2,85 +2,90 @@
 where it drops a cell of a sign-changing grid edge, DMC has no quad there (``num_open_edges``).
 
 ``close_decoded`` first gives every lattice corner an occupancy: the decoder's at the corners it
-predicted, and for the others the remesher's rule: outside if reachable from the lattice boundary
-through corners that are not inside (``remesh.bitgrid.flood_fill``), else inside (the interior that
-the decoder's band of voxels encloses). Here "inside" is the predicted inside corners and the corners
-nearer to one of them than to any predicted outside corner (in 6-connected steps, at most ``radius``
-of them; a tie counts as outside, so a patched hole does not bulge). Without that margin the flood
-leaks through every hole of the band into the solid's interior, and the cells added there become a
-second, inner wall: on a 128^3 plate 8 voxels thick it doubled the area, and the inner wall showed
-through the outer one. Inside corners on the lattice boundary are set outside first: their outward
-edges can have no cells. It then adds the missing cells of every crossing edge until none lacks a
-cell. A closed occupancy on every cell of every crossing edge is what makes DMC watertight. Voxels
-whose case and ambiguity rule are unchanged keep the decoder's vertices and quad splits; the added
-ones (and any whose case or rule changed) get FlexiCubes' default placement (edge midpoints, equal
-weights). Tensors stay on the input's device.
+predicted, and for the others a vote of six rays along +-x, +-y and +-z: each ray votes for the side
+of the first predicted corner it meets (a ray that meets none votes outside), and the corner is inside
+with at least ``min_votes`` inside votes. A deep interior corner sees the band's inner layer in every
+direction, a far outside corner sees the outer layer or nothing, and a corner in a hole of the band
+sees the rim around it. A flood fill from the lattice boundary (the remesher's rule, the earlier one
+here) leaks through every such hole and wherever the decoder marked the band's inner layer outside,
+and the cells it then added lined the solid with inner walls: on the shared meshes at 128^3 the closed
+output had 1.2 to 2 times the area of the ground truth, most of the excess deep inside. Corners on the
+lattice boundary are outside: their outward edges can have no cells. It then adds the missing cells
+of every crossing edge until none lacks a cell. A closed occupancy on every cell of every crossing
+edge is what makes DMC watertight. Voxels whose case and ambiguity rule are unchanged keep the
+decoder's vertices and quad splits; the added ones (and any whose case or rule changed) get
+FlexiCubes' default placement (edge midpoints, equal weights). Pure tensor code: the device follows
+the input.
 """
 
 from __future__ import annotations
 
 import torch
-import warp as wp
 
 from topomesh.geometry import dmc_tables as T
 from topomesh.geometry.dmc import split_bits_from_quads
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.geometry.flexicubes import DMCMesh, flexicubes
 from topomesh.geometry.grid import SparseGrid, point_keys
-from topomesh.remesh import bitgrid
-from topomesh.utils.warp_setup import init_warp
 
 MAX_ROUNDS = 64
-RADIUS = 16  # lattice steps: holes up to about twice as wide close without a leak (2 left some at 128^3)
+MIN_VOTES = 4  # of the 6 rays (docs/results.md: closing)
 
 
 class LatticeOccupancy:
-    """Occupancy of every lattice corner from a decoded grid's corner occupancy (module docstring)."""
+    """Occupancy of every lattice corner from a decoded grid's corner occupancy (module docstring).
 
-    def __init__(self, grid: SparseGrid, occ: torch.Tensor, radius: int = RADIUS):
-        if isinstance(radius, bool) or int(radius) != radius or radius < 0:
-            raise ValueError(f"radius must be a whole number of lattice steps >= 0, got {radius!r}")
+    Args:
+        grid: the decoded grid (C corners).  occ: (C,) bool its corner occupancy.
+        min_votes: of the six rays from a corner the decoder did not predict, how many must first meet
+            an inside corner for it to be inside.
+    """
+
+    def __init__(self, grid: SparseGrid, occ: torch.Tensor, min_votes: int = MIN_VOTES):
+        if isinstance(min_votes, bool) or int(min_votes) != min_votes or not 1 <= min_votes <= 6:
+            raise ValueError(f"min_votes must be a whole number in [1, 6], got {min_votes!r}")
         res = self.res = grid.res
+        self.min_votes = int(min_votes)
         self.keys = point_keys(grid.corners, res)  # ascending: corners are sorted by key
-        boundary = ((grid.corners == 0) | (grid.corners == res)).any(dim=1)
-        self.occ = occ & ~boundary
-        init_warp()
-        layout = self.layout = bitgrid.Layout(res)
-        dev = str(grid.device)
-        with _warp_stream(grid.device):
-            inside, outside = layout.zeros(dev), layout.zeros(dev)
-            bitgrid.set_points(layout, inside, grid.corners[self.occ])
-            bitgrid.set_points(layout, outside, grid.corners[~self.occ])
-            blocked = inside
-            for _ in range(radius):  # one step: corners the inside reaches now and the outside does not
-                inside, outside = bitgrid.dilate6(layout, inside), bitgrid.dilate6(layout, outside)
-                blocked = bitgrid.union(layout, blocked, bitgrid.minus(layout, inside, outside))
-            bitgrid.clear_boundary(layout, blocked)
-            self.reach, _ = bitgrid.flood_fill(layout, blocked)
+        self.occ = occ & ~_on_boundary(grid.corners, res)
+        # per axis: the corners sorted along the lattice lines parallel to it, with their occupancy
+        self.lines = []
+        for axis in range(3):
+            k = _line_keys(grid.corners, res, axis)
+            order = torch.argsort(k)
+            self.lines.append((k[order], self.occ[order]))
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """(M,) bool occupancy of lattice points (M, 3) in [0, res]."""
+        n, r = self.keys.numel(), self.res + 1
+        interior = ~_on_boundary(points, self.res)
+        if n == 0:
+            return torch.zeros(points.shape[0], dtype=torch.bool, device=points.device)
         k = point_keys(points, self.res)
-        pos = torch.searchsorted(self.keys, k).clamp(max=self.keys.numel() - 1)
+        pos = torch.searchsorted(self.keys, k).clamp(max=n - 1)
         known = self.keys[pos] == k
-        with _warp_stream(points.device):
-            enclosed = ~bitgrid.get_points(self.layout, self.reach, points)
-        return torch.where(known, self.occ[pos], enclosed)
+        votes = torch.zeros(points.shape[0], dtype=torch.long, device=points.device)
+        for axis, (keys, occ) in enumerate(self.lines):
+            q = _line_keys(points, self.res, axis)
+            at = torch.searchsorted(keys, q)  # the first predicted corner after q on its line, if any
+            for i, valid in ((at.clamp(max=n - 1), at < n), ((at - 1).clamp(min=0), at > 0)):  # forward, backward
+                hit = valid & (keys[i] // r == q // r)
+                votes += (hit & occ[i]).long()
+        inside = (votes >= self.min_votes) & interior
+        return torch.where(known, self.occ[pos], inside)
 
 
-class _warp_stream:
-    """Warp launches on torch's current CUDA stream (as the remesher does); nothing on the CPU."""
+def _on_boundary(points: torch.Tensor, res: int) -> torch.Tensor:
+    """(M,) lattice points (M, 3) on the lattice boundary: their outward edges can have no cells."""
+    return ((points == 0) | (points == res)).any(dim=1)
 
-    def __init__(self, device: torch.device):
-        self.scope = wp.ScopedStream(wp.stream_from_torch(device)) if device.type == "cuda" else None
 
-    def __enter__(self):
-        if self.scope is not None:
-            self.scope.__enter__()
-
-    def __exit__(self, *exc):
-        if self.scope is not None:
-            self.scope.__exit__(*exc)
+def _line_keys(points: torch.Tensor, res: int, axis: int) -> torch.Tensor:
+    """(M,) keys that order lattice points (M, 3) along the lines parallel to ``axis``: the points of
+    one line share ``key // (res + 1)`` and follow each other by their coordinate along ``axis``."""
+    r = res + 1
+    a, b = (axis + 1) % 3, (axis + 2) % 3
+    return (points[:, a].long() * r + points[:, b].long()) * r + points[:, axis].long()
 
 
 def _edge_cells(low: torch.Tensor, axis: torch.Tensor) -> torch.Tensor:
@@ -100,14 +105,14 @@ def _vertex_table(mesh: DMCMesh) -> torch.Tensor:
     return table
 
 
-def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh, radius: int = RADIUS) -> tuple[DMCGrid, int]:
+def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh,
+                  min_votes: int = MIN_VOTES) -> tuple[DMCGrid, int]:
     """A watertight DMC record of a decoded shape (module docstring).
 
     Args:
         grid: the decoded sparse grid (N voxels, C corners).  occ: (C,) bool its corner occupancy.
         mesh: its inference mesh (2 triangles per quad) in grid units.
-        radius: how far (lattice steps) a corner the decoder did not predict takes the side of its
-            nearest predicted corner before the flood fill decides; 0: the flood fill alone.
+        min_votes: see ``LatticeOccupancy``.
     Returns:
         (record, added): the closed ``DMCGrid`` in grid units (origin 0, voxel size 1) and the number
         of voxels added.
@@ -120,7 +125,7 @@ def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh, radius: in
         return DMCGrid(res=res, coords=grid.coords, corner_occ=torch.zeros((0, 8), dtype=torch.bool, device=dev),
                        verts=torch.zeros((0, T.MAX_GROUPS, 3), device=dev),
                        split_bits=torch.zeros((0, 3), dtype=torch.bool, device=dev)), 0
-    lattice = LatticeOccupancy(grid, occ, radius)
+    lattice = LatticeOccupancy(grid, occ, min_votes)
     coords = grid.coords
     for _ in range(MAX_ROUNDS):
         g = SparseGrid.from_coords(coords, res, validate=False)

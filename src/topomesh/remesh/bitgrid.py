@@ -164,35 +164,6 @@ def complement_kernel(src: wp.array(dtype=wp.uint32), dst: wp.array(dtype=wp.uin
 
 
 @wp.kernel
-def combine_kernel(a: wp.array(dtype=wp.uint32), b: wp.array(dtype=wp.uint32), dst: wp.array(dtype=wp.uint32),
-                   op: int):
-    """dst = a | b (op 0) or a & ~b (op 1), word by word."""
-    i = wp.tid()
-    if op == 0:
-        dst[i] = a[i] | b[i]
-    else:
-        dst[i] = a[i] & ~b[i]
-
-
-@wp.kernel
-def clear_boundary_kernel(words: wp.array(dtype=wp.uint32), r: int, w: int):
-    """Clear the corners on the lattice boundary, in place."""
-    i = wp.tid()
-    wi = i % w
-    y = (i // w) % r
-    x = i // (w * r)
-    if x == 0 or x == r - 1 or y == 0 or y == r - 1:
-        words[i] = wp.uint32(0)
-    else:
-        m = wp.uint32(0)
-        if wi == 0:
-            m = m | wp.uint32(1)
-        if wi == (r - 1) // 32:
-            m = m | _bit(r - 1)
-        words[i] = words[i] & ~m
-
-
-@wp.kernel
 def seed_boundary_kernel(free: wp.array(dtype=wp.uint32), reach: wp.array(dtype=wp.uint32), r: int, w: int):
     """reach = free corners on the lattice boundary."""
     i = wp.tid()
@@ -328,25 +299,6 @@ def complement(layout: Layout, words: wp.array) -> wp.array:
     return out
 
 
-def union(layout: Layout, a: wp.array, b: wp.array) -> wp.array:
-    """The corners in ``a`` or ``b`` (a new array)."""
-    out = layout.zeros(a.device)
-    wp.launch(combine_kernel, dim=layout.num_words, inputs=[a, b, out, 0], device=a.device)
-    return out
-
-
-def minus(layout: Layout, a: wp.array, b: wp.array) -> wp.array:
-    """The corners in ``a`` and not in ``b`` (a new array)."""
-    out = layout.zeros(a.device)
-    wp.launch(combine_kernel, dim=layout.num_words, inputs=[a, b, out, 1], device=a.device)
-    return out
-
-
-def clear_boundary(layout: Layout, words: wp.array) -> None:
-    """Remove the corners on the lattice boundary from the set, in place."""
-    wp.launch(clear_boundary_kernel, dim=layout.num_words, inputs=[words, layout.r, layout.w], device=words.device)
-
-
 def dilate(layout: Layout, words: wp.array, rad: int) -> wp.array:
     """Chebyshev dilation of a corner set by ``rad`` lattice steps (a new array)."""
     if rad <= 0:
@@ -361,19 +313,6 @@ def dilate(layout: Layout, words: wp.array, rad: int) -> wp.array:
     wp.launch(dilate_xy_kernel, dim=n, inputs=[tmp, out, layout.r, layout.w, 1, rad], device=dev)
     wp.launch(dilate_z_kernel, dim=n, inputs=[out, tmp, layout.w, rad, wp.uint32(layout.last_word_mask)], device=dev)
     return tmp
-
-
-def dilate6(layout: Layout, words: wp.array) -> wp.array:
-    """The set and its 6-connected neighbours (one step of a Manhattan-distance dilation; a new array)."""
-    dev = words.device
-    n = layout.num_words
-    out = layout.zeros(dev)
-    wp.launch(dilate_z_kernel, dim=n, inputs=[words, out, layout.w, 1, wp.uint32(layout.last_word_mask)], device=dev)
-    for axis in (0, 1):
-        tmp = layout.zeros(dev)
-        wp.launch(dilate_xy_kernel, dim=n, inputs=[words, tmp, layout.r, layout.w, axis, 1], device=dev)
-        out = union(layout, out, tmp)
-    return out
 
 
 def flood_fill(layout: Layout, blocked: wp.array, max_rounds: int = 100000) -> tuple[wp.array, int]:
