@@ -29,7 +29,7 @@ from topomesh.geometry.flexicubes import DMCMesh, flexicubes
 from topomesh.geometry.grid import SparseGrid, point_keys
 
 MAX_ROUNDS = 64
-MIN_VOTES = 4  # of the 6 rays (docs/results.md: closing)
+MIN_VOTES = 3  # of the 6 rays, ties inside (4 scored 0.006 F1 lower on the shared meshes at 128^3)
 
 
 class LatticeOccupancy:
