@@ -8,7 +8,7 @@ import torch
 
 from tests.helpers import assert_valid_mesh
 from topomesh.geometry import SparseGrid, flexicubes, shapes
-from topomesh.pretrained.closing import close_decoded
+from topomesh.pretrained.closing import RULES, close_decoded
 
 RES = 16
 
@@ -42,11 +42,12 @@ def test_a_closed_mesh_comes_back_unchanged(device):
         {tuple(sorted(_rows(mesh.verts[f]))) for f in mesh.faces}  # the same triangles
 
 
-def test_removed_cells_are_closed_watertight_keeping_the_decoded_vertices(device):
+@pytest.mark.parametrize("rule", RULES)
+def test_removed_cells_are_closed_watertight_keeping_the_decoded_vertices(device, rule):
     for sdf, seed in ((shapes.torus, 0), (shapes.box, 1), (shapes.two_spheres, 2)):
         grid, occ, mesh = _decoded(sdf, device, drop=0.15, seed=seed)
         assert mesh.topology.num_open_edges > 0  # holes
-        record, added = close_decoded(grid, occ, mesh)
+        record, added = close_decoded(grid, occ, mesh, rule=rule)
         assert added > 0 and record.device.type == device.type
         closed = record.to_mesh()
         assert_valid_mesh(closed.verts, closed.faces, watertight=True)
@@ -87,9 +88,15 @@ def test_a_hole_in_a_thin_band_is_patched_without_flooding_the_interior(device):
         assert mesh.topology.num_open_edges > 0
         area, volume = _area_volume(closed.verts, closed.faces)
         assert abs(area / want[0] - 1) < 0.01 and abs(volume / want[1] - 1) < 0.01
+        flooded = close_decoded(grid, s < 0, mesh, rule="flood")[0].to_mesh()
+        assert_valid_mesh(flooded.verts, flooded.faces, watertight=True)
+        area, volume = _area_volume(flooded.verts, flooded.faces)
+        assert area > 1.5 * want[0] and volume < 0.5 * want[1]  # the hollow shell of the earlier rule
     for bad in (0, 7, 2.5, True):
         with pytest.raises(ValueError, match="min_votes"):
             close_decoded(grid, s < 0, mesh, min_votes=bad)
+    with pytest.raises(ValueError, match="rule"):
+        close_decoded(grid, s < 0, mesh, rule="nearest")
 
 
 def test_nothing_decoded_gives_an_empty_record(device):

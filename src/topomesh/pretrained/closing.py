@@ -6,30 +6,38 @@ predicted, and for the others a vote of six rays along +-x, +-y and +-z: each ra
 of the first predicted corner it meets (a ray that meets none votes outside), and the corner is inside
 with at least ``min_votes`` inside votes. A deep interior corner sees the band's inner layer in every
 direction, a far outside corner sees the outer layer or nothing, and a corner in a hole of the band
-sees the rim around it. A flood fill from the lattice boundary (the remesher's rule, the earlier one
-here) leaks through every such hole and wherever the decoder marked the band's inner layer outside,
-and the cells it then added lined the solid with inner walls: on the shared meshes at 128^3 the closed
-output had 1.2 to 2 times the area of the ground truth, most of the excess deep inside. Corners on the
-lattice boundary are outside: their outward edges can have no cells. It then adds the missing cells
-of every crossing edge until none lacks a cell. A closed occupancy on every cell of every crossing
-edge is what makes DMC watertight. Voxels whose case and ambiguity rule are unchanged keep the
-decoder's vertices and quad splits; the added ones (and any whose case or rule changed) get
-FlexiCubes' default placement (edge midpoints, equal weights). Pure tensor code: the device follows
-the input.
+sees the rim around it. Corners on the lattice boundary are outside: their outward edges can have no
+cells. It then adds the missing cells of every crossing edge until none lacks a cell. A closed
+occupancy on every cell of every crossing edge is what makes DMC watertight. Voxels whose case and
+ambiguity rule are unchanged keep the decoder's vertices and quad splits; the added ones (and any whose
+case or rule changed) get FlexiCubes' default placement (edge midpoints, equal weights). Tensors stay
+on the input's device.
+
+The earlier rule (``rule="flood"``, the remesher's: outside if reachable from the lattice boundary
+through corners not predicted inside) leaks through every hole of the band and wherever the decoder
+marked the band's inner layer outside, and the cells it then adds line the solid with inner walls: on
+the shared meshes at 128^3 its closed output had 1.55 times the ground truth's area on average (up to
+2), most of the excess deep inside; the vote's has 1.03 (``scripts/bench/closing.py``).
 """
 
 from __future__ import annotations
 
 import torch
+import warp as wp
 
 from topomesh.geometry import dmc_tables as T
 from topomesh.geometry.dmc import split_bits_from_quads
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.geometry.flexicubes import DMCMesh, flexicubes
 from topomesh.geometry.grid import SparseGrid, point_keys
+from topomesh.remesh import bitgrid
+from topomesh.utils.warp_setup import init_warp
 
 MAX_ROUNDS = 64
 MIN_VOTES = 3  # of the 6 rays, ties inside (4 scored 0.006 F1 lower on the shared meshes at 128^3)
+
+
+RULES = ("vote", "flood")
 
 
 class LatticeOccupancy:
@@ -37,17 +45,29 @@ class LatticeOccupancy:
 
     Args:
         grid: the decoded grid (C corners).  occ: (C,) bool its corner occupancy.
-        min_votes: of the six rays from a corner the decoder did not predict, how many must first meet
-            an inside corner for it to be inside.
+        rule: how the corners the decoder did not predict are decided: "vote" (six rays) or "flood"
+            (outside if reachable from the lattice boundary through corners not predicted inside: the
+            earlier rule, kept as the baseline of ``scripts/bench/closing.py``).
+        min_votes: "vote": of the six rays, how many must first meet an inside corner for inside.
     """
 
-    def __init__(self, grid: SparseGrid, occ: torch.Tensor, min_votes: int = MIN_VOTES):
+    def __init__(self, grid: SparseGrid, occ: torch.Tensor, rule: str = "vote", min_votes: int = MIN_VOTES):
+        if rule not in RULES:
+            raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
         if isinstance(min_votes, bool) or int(min_votes) != min_votes or not 1 <= min_votes <= 6:
             raise ValueError(f"min_votes must be a whole number in [1, 6], got {min_votes!r}")
         res = self.res = grid.res
-        self.min_votes = int(min_votes)
+        self.rule, self.min_votes = rule, int(min_votes)
         self.keys = point_keys(grid.corners, res)  # ascending: corners are sorted by key
         self.occ = occ & ~_on_boundary(grid.corners, res)
+        if rule == "flood":
+            init_warp()
+            self.layout = bitgrid.Layout(res)
+            with _warp_stream(grid.device):
+                blocked = self.layout.zeros(str(grid.device))
+                bitgrid.set_points(self.layout, blocked, grid.corners[self.occ])
+                self.reach, _ = bitgrid.flood_fill(self.layout, blocked)
+            return
         # per axis: the corners sorted along the lattice lines parallel to it, with their occupancy
         self.lines = []
         for axis in range(3):
@@ -57,13 +77,22 @@ class LatticeOccupancy:
 
     def __call__(self, points: torch.Tensor) -> torch.Tensor:
         """(M,) bool occupancy of lattice points (M, 3) in [0, res]."""
-        n, r = self.keys.numel(), self.res + 1
-        interior = ~_on_boundary(points, self.res)
+        n = self.keys.numel()
         if n == 0:
             return torch.zeros(points.shape[0], dtype=torch.bool, device=points.device)
         k = point_keys(points, self.res)
         pos = torch.searchsorted(self.keys, k).clamp(max=n - 1)
         known = self.keys[pos] == k
+        if self.rule == "flood":
+            with _warp_stream(points.device):
+                unknown = ~bitgrid.get_points(self.layout, self.reach, points)
+        else:
+            unknown = self._vote(points)
+        return torch.where(known, self.occ[pos], unknown)
+
+    def _vote(self, points: torch.Tensor) -> torch.Tensor:
+        """(M,) the six-ray vote at lattice points (M, 3) (corners on the lattice boundary: outside)."""
+        n, r = self.keys.numel(), self.res + 1
         votes = torch.zeros(points.shape[0], dtype=torch.long, device=points.device)
         for axis, (keys, occ) in enumerate(self.lines):
             q = _line_keys(points, self.res, axis)
@@ -71,8 +100,22 @@ class LatticeOccupancy:
             for i, valid in ((at.clamp(max=n - 1), at < n), ((at - 1).clamp(min=0), at > 0)):  # forward, backward
                 hit = valid & (keys[i] // r == q // r)
                 votes += (hit & occ[i]).long()
-        inside = (votes >= self.min_votes) & interior
-        return torch.where(known, self.occ[pos], inside)
+        return (votes >= self.min_votes) & ~_on_boundary(points, self.res)
+
+
+class _warp_stream:
+    """Warp launches on torch's current CUDA stream (as the remesher does); nothing on the CPU."""
+
+    def __init__(self, device: torch.device):
+        self.scope = wp.ScopedStream(wp.stream_from_torch(device)) if device.type == "cuda" else None
+
+    def __enter__(self):
+        if self.scope is not None:
+            self.scope.__enter__()
+
+    def __exit__(self, *exc):
+        if self.scope is not None:
+            self.scope.__exit__(*exc)
 
 
 def _on_boundary(points: torch.Tensor, res: int) -> torch.Tensor:
@@ -105,14 +148,14 @@ def _vertex_table(mesh: DMCMesh) -> torch.Tensor:
     return table
 
 
-def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh,
+def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh, rule: str = "vote",
                   min_votes: int = MIN_VOTES) -> tuple[DMCGrid, int]:
     """A watertight DMC record of a decoded shape (module docstring).
 
     Args:
         grid: the decoded sparse grid (N voxels, C corners).  occ: (C,) bool its corner occupancy.
         mesh: its inference mesh (2 triangles per quad) in grid units.
-        min_votes: see ``LatticeOccupancy``.
+        rule, min_votes: see ``LatticeOccupancy``.
     Returns:
         (record, added): the closed ``DMCGrid`` in grid units (origin 0, voxel size 1) and the number
         of voxels added.
@@ -125,7 +168,7 @@ def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh,
         return DMCGrid(res=res, coords=grid.coords, corner_occ=torch.zeros((0, 8), dtype=torch.bool, device=dev),
                        verts=torch.zeros((0, T.MAX_GROUPS, 3), device=dev),
                        split_bits=torch.zeros((0, 3), dtype=torch.bool, device=dev)), 0
-    lattice = LatticeOccupancy(grid, occ, min_votes)
+    lattice = LatticeOccupancy(grid, occ, rule, min_votes)
     coords = grid.coords
     for _ in range(MAX_ROUNDS):
         g = SparseGrid.from_coords(coords, res, validate=False)
