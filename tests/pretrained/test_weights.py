@@ -217,5 +217,9 @@ def test_the_shipped_model_card_is_the_one_its_weights_generate():
     card = model_card(info, DEFAULT_WEIGHTS.stat().st_size)
     assert card.startswith(f"# Model card: {DEFAULT_WEIGHTS.name}\n")
     # the train / held-out gap reads as training items, not as a resolution
-    assert "training items:" in card and "_training_items" not in card.split("## Provenance")[0]
+    head = card.split("## Provenance")[0]
+    assert "training items" in head and "_training_items" not in head
+    # each held-out block says what was scored: the decoder's own mesh, or the closed output
+    assert "shared meshes, holes closed (the watertight meshes topomesh-reconstruct writes):" in head
+    assert "_closed" not in head
     assert (DEFAULT_WEIGHTS.parent.parent / "MODEL_CARD.md").read_text() == card

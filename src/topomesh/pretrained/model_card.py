@@ -106,7 +106,10 @@ def model_card(info: WeightsInfo, size: int | None = None) -> str:
             res_, _, what = str(res).partition("_")
             n = len(block.get('meshes', block.get('per_mesh', {})))
             samples = f" with {block['samples']:,} surface samples" if block.get("samples") else ""
-            out += [f"At {res_}³{samples} on {n} {what.replace('_', ' ') or 'held-out meshes'}:", "",
+            # a block may name its meshes ("label") and how they were scored ("scored", e.g. "holes closed")
+            label = block.get("label") or what.replace("_", " ") or "held-out meshes"
+            scored = f", {block['scored']}" if block.get("scored") else ""
+            out += [f"At {res_}³{samples} on {n} {label}{scored}:", "",
                     *_table([{"": "mean", **means}], ("", *METRIC_COLUMNS)), ""]
     else:
         out += ["Not measured for this file yet.", ""]
