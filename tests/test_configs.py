@@ -15,7 +15,7 @@ from omegaconf import OmegaConf
 from tests.lit.cfg import compose_cfg
 from topomesh.callbacks import GTGuidedPruning, ProgressiveResolution, TeacherForcing
 from topomesh.cli.common import CONF_DIR, ConfigError, build, check_config, instantiate_list
-from topomesh.cli.eval import eval_config
+from topomesh.cli.eval import CORPUS_TARGET, eval_config
 from topomesh.data.corpus import CorpusSource, PyBulletSource
 from topomesh.data.datamodule import MeshDataModule
 from topomesh.data.sources import DataSourceError, MeshFolderSource, PreparedSource, ProceduralSource
@@ -149,7 +149,7 @@ def test_trainer_options_instantiate(tmp_path, trainer):
 GPU_EXPERIMENTS = {"overfit", "corpus_vae"}  # paper-scale runs (Table 3, the shipped model); the others: CPU
 # an hour or minutes a variant
 LONG_CPU_EXPERIMENTS = {"corpus_vae_cpu", "corpus_vae_cpu_finetune", "corpus_vae_cpu_64", "corpus_vae_cpu_128",
-                        "ablation_cpu"}
+                        "ablation_cpu", "ablation_cpu_64"}
 
 
 def meshes_override(tmp_path: Path, request, experiment: str) -> list[str]:
@@ -188,6 +188,9 @@ def test_every_experiment_evaluates_with_its_training_overrides(tmp_path, reques
     overrides = [f"experiment={experiment}", f"ckpt_path={ckpt}", *extra]
     cfg = eval_config(compose_cfg("eval", tmp_path, overrides), overrides)
     train = compose_cfg("train", tmp_path, [f"experiment={experiment}", *extra])
+    if train.data.source._target_ == CORPUS_TARGET:  # the one difference: only the test split is remeshed
+        assert train.data.source.prepare_splits is None and list(cfg.data.source.prepare_splits) == ["test"]
+        cfg.data.source.prepare_splits = None
     for section in ("data", "model", "remesher"):
         assert OmegaConf.to_container(cfg[section], resolve=True) == OmegaConf.to_container(train[section],
                                                                                              resolve=True), section
