@@ -118,6 +118,11 @@ def test_prepare_splits_remeshes_only_the_scored_items_and_a_full_run_adds_the_r
     assert {f"cad/{r['id']}" for r in mf.read_manifest(cad_root)} == {i for i in test_ids if i.startswith("cad/")}
     parts = split_by_field(records)
     assert {r["id"] for r in parts["train"]} == test_ids  # an evaluation corpus: its test items in every loader
+    dm = MeshDataModule(scored, res=16, cache_dir=str(tmp_path), samples=512, eval_points=256, progress=False)
+    dm.setup("test")
+    assert {r["id"] for r in dm.splits["test"].records} == test_ids
+    with pytest.raises(DataSourceError, match="evaluation only"):  # never trains on the held-out items
+        dm.setup("fit")
     # the training run afterwards prepares the rest into the same folders, and lists every split again
     records = mf.read_manifest(full.prepared_root(settings(), tmp_path, progress=False))
     assert len(records) == 12 + len(SHARED) and not any(r.get("eval_only") for r in records)

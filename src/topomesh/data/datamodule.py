@@ -212,6 +212,11 @@ class MeshDataModule(L.LightningDataModule):
 
     def setup(self, stage: str | None = None) -> None:
         root, parts = self._records(self.res)
+        if stage == "fit" and parts["train"] and all(r.get("eval_only") for r in parts["train"]):
+            raise DataSourceError(f"{self.source.describe()} is for evaluation only (data.source.test_split="
+                                  f"{getattr(self.source, 'test_split', '?')!r}, prepare_splits="
+                                  f"{getattr(self.source, 'prepare_splits', None)!r}): its training loader would "
+                                  "serve held-out items; train on the corpus without them")
         for name, recs in parts.items():
             if name in self.splits:
                 self.splits[name].set_records(root, recs)
