@@ -35,8 +35,6 @@ from topomesh.utils.warp_setup import init_warp
 
 MAX_ROUNDS = 64
 MIN_VOTES = 3  # of the 6 rays, ties inside (4 scored 0.006 F1 lower on the shared meshes at 128^3)
-
-
 RULES = ("vote", "flood")
 
 
