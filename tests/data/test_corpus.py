@@ -145,3 +145,5 @@ def test_corpus_config_errors():
             CorpusSource({"a": {"source": ProceduralSource(2)}}, prepare_splits=bad)
     with pytest.raises(DataSourceError, match="so list 'test'"):
         CorpusSource({"a": {"source": ProceduralSource(2)}}, prepare_splits=["val"])
+    with pytest.raises(DataSourceError, match="by split"):
+        CorpusSource({"a": {"source": ProceduralSource(2)}}).prepared_root(settings(), "unused", select=bool)

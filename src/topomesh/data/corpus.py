@@ -178,9 +178,11 @@ class CorpusSource(DataSource):
         w = self.entries[name]["weight"]
         return int(w) + (unit_hash(f"weight:{item_id}") < w - int(w))
 
-    def prepared_root(self, settings: PrepareSettings, cache_dir, *, workers=0, progress=True) -> Path:
+    def prepared_root(self, settings: PrepareSettings, cache_dir, *, workers=0, progress=True, select=None) -> Path:
         """Prepare every source, then write ``cache_dir/prepared/corpus-<key>/manifest.jsonl`` whose
         records point into the sources' folders (relative paths, so the cache can move as a whole)."""
+        if select is not None:
+            raise DataSourceError("a corpus picks its items by split (data.source.prepare_splits), not by an id filter")
         cache_dir = Path(cache_dir)
         prepared = []
         for name, e in self.entries.items():
