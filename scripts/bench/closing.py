@@ -38,10 +38,13 @@ VARIANTS = ("decoder", "flood", "vote")
 METRICS = ("f1", "f1_sharp", "anc", "cd")
 
 
-def scored(verts: torch.Tensor, faces: torch.Tensor, gt, settings: MetricSettings) -> dict:
+def area(verts: torch.Tensor, faces: torch.Tensor) -> float:
+    return float(trimesh.Trimesh(verts.numpy(), faces.numpy(), process=False).area)
+
+
+def scored(verts: torch.Tensor, faces: torch.Tensor, gt, gt_area: float, settings: MetricSettings) -> dict:
     m = evaluate(verts.double(), faces, gt.verts.double(), gt.faces, settings)
     mesh = trimesh.Trimesh(verts.numpy(), faces.numpy(), process=False)
-    gt_area = trimesh.Trimesh(gt.verts.numpy(), gt.faces.numpy(), process=False).area
     return {**{k: float(m[k]) for k in METRICS}, "area_ratio": mesh.area / gt_area, "watertight": mesh.is_watertight}
 
 
@@ -75,6 +78,7 @@ def main() -> None:
             out = model(batch.points, batch.normals, batch.batch, sample=False, training_mesh=False, res=a.res)
         shape = out.decoded.shapes[0]
         gt = sample.gt.to_mesh()  # grid units, as eval.py scores
+        gt_area = area(gt.verts, gt.faces)
         meshes = {"decoder": (shape.mesh.verts.detach().cpu(), shape.mesh.faces.cpu())}
         seconds = {"decoder": 0.0}
         for rule in ("flood", "vote"):
@@ -85,7 +89,7 @@ def main() -> None:
             meshes[rule] = (m.verts, m.faces)
         for v in VARIANTS:
             rows.append({"mesh": path.name, "variant": v, "open_edges": int(shape.mesh.topology.num_open_edges),
-                         "seconds": seconds[v], **scored(*meshes[v], gt, settings)})
+                         "seconds": seconds[v], **scored(*meshes[v], gt, gt_area, settings)})
         if a.renders:
             pictures.append((gt.verts, gt.faces, *(meshes[v] for v in VARIANTS)))
     name = a.name or f"closing_{a.device.split(':')[0]}_{a.res}"

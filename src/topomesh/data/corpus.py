@@ -186,10 +186,8 @@ class CorpusSource(DataSource):
         cache_dir = Path(cache_dir)
         prepared = []
         for name, e in self.entries.items():
-            select = None if self.prepare_splits is None and self.test_split == "test" else \
-                functools.partial(self.wanted, name)
             root = Path(e["source"].prepared_root(settings, cache_dir, workers=workers, progress=progress,
-                                                  select=select))
+                                                  select=functools.partial(self.wanted, name)))
             prepared.append((name, root, [r for r in mf.read_manifest(root) if self.wanted(name, str(r["id"]))]))
         key = hashlib.sha256(json.dumps([[n, r.name, len(recs)] for n, r, recs in prepared], sort_keys=True).encode()
                              + json.dumps([self.val_fraction, self.test_fraction, self.test_split,
