@@ -1,7 +1,9 @@
 """Benchmark the hole closing of decoded meshes (``topomesh.pretrained.closing``): the shipped Topo-VAE
 decodes each mesh once, and three meshes are scored against the remeshed input (the ground truth that
 ``eval.py`` uses): the decoder's own mesh (open where its pruning dropped a cell of a crossing edge), the
-mesh closed by the earlier flood-fill rule (the baseline) and by the six-ray vote (the default).
+mesh closed by the earlier flood-fill rule (the baseline), by the six-ray vote with the added vertices
+at FlexiCubes' default placement (``vote_midpoints``), and by the vote with them relaxed (``vote``, the
+default of ``close_decoded``).
 
     python scripts/bench/closing.py                            # the shared meshes at 128^3, one CPU thread
     python scripts/bench/closing.py --res 64 --meshes fandisk.obj spot.obj
@@ -9,7 +11,7 @@ mesh closed by the earlier flood-fill rule (the baseline) and by the six-ray vot
 Per mesh and variant: F1, F1-Sharp, ANC, CD, the area against the ground truth's, watertightness and
 the closing time. Prints the means and the ratios of the vote's to the baseline's; writes
 ``bench/results/<name>.csv`` (one row per mesh and variant) and ``<name>_summary.json``, and with
-``--renders`` a picture of GT | decoder | flood | vote for each mesh.
+``--renders`` a picture of GT and every variant for each mesh.
 """
 
 from __future__ import annotations
@@ -34,7 +36,9 @@ from topomesh.pretrained.weights import load_autoencoder
 from topomesh.remesh.io import MESH_SUFFIXES
 
 ROOT = Path(__file__).resolve().parents[2]
-VARIANTS = ("decoder", "flood", "vote")
+VARIANTS = ("decoder", "flood", "vote_midpoints", "vote")
+CLOSINGS = {"flood": {"rule": "flood", "relax": 0}, "vote_midpoints": {"rule": "vote", "relax": 0},
+            "vote": {"rule": "vote"}}  # the last: the defaults
 METRICS = ("f1", "f1_sharp", "anc", "cd")
 
 
@@ -56,7 +60,7 @@ def main() -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--name", default=None, help="results name (default closing_<device>_<res>)")
-    ap.add_argument("--renders", default=None, help="write GT | decoder | flood | vote renders here (PNG)")
+    ap.add_argument("--renders", default=None, help="write renders of GT and every variant here (PNG)")
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
     folder = Path(a.mesh_dir)
@@ -81,12 +85,12 @@ def main() -> None:
         gt_area = area(gt.verts, gt.faces)
         meshes = {"decoder": (shape.mesh.verts.detach().cpu(), shape.mesh.faces.cpu())}
         seconds = {"decoder": 0.0}
-        for rule in ("flood", "vote"):
+        for v, kw in CLOSINGS.items():
             t0 = time.perf_counter()
-            record, _ = close_decoded(shape.grid, shape.occ, shape.mesh, rule=rule)
-            seconds[rule] = time.perf_counter() - t0
+            record, _ = close_decoded(shape.grid, shape.occ, shape.mesh, **kw)
+            seconds[v] = time.perf_counter() - t0
             m = record.to("cpu").to_mesh()
-            meshes[rule] = (m.verts, m.faces)
+            meshes[v] = (m.verts, m.faces)
         for v in VARIANTS:
             rows.append({"mesh": path.name, "variant": v, "open_edges": int(shape.mesh.topology.num_open_edges),
                          "seconds": seconds[v], **scored(*meshes[v], gt, gt_area, settings)})
@@ -110,7 +114,7 @@ def main() -> None:
     print(f"{len(files)} meshes at {a.res}^3 on {a.device}: mean F1 / F1-Sharp / ANC / CD, area vs GT, watertight")
     for v in VARIANTS:
         m = means[v]
-        print(f"  {v:8s} {m['f1']:.3f} / {m['f1_sharp']:.3f} / {m['anc']:.3f} / {m['cd']:.4f}  "
+        print(f"  {v:14s} {m['f1']:.3f} / {m['f1_sharp']:.3f} / {m['anc']:.3f} / {m['cd']:.4f}  "
               f"area {m['area_ratio']:.2f}  watertight {m['watertight']}/{len(files)}  closing {m['seconds']:.2f} s")
     print("  vote / flood: " + ", ".join(f"{k} {v:.3f}" for k, v in ratio.items()))
     if a.renders:
@@ -119,7 +123,7 @@ def main() -> None:
 
 
 def write_renders(pictures: list, out: Path, size: int = 160) -> None:
-    """One row per mesh: GT | decoder | flood | vote (back faces blue-tinted, as in every report)."""
+    """One row per mesh: GT, then every variant (back faces blue-tinted, as in every report)."""
     from topomesh.render import png_bytes
     from topomesh.render.camera import frame_mesh
     from topomesh.render.image import render_mesh, side_by_side
@@ -128,7 +132,7 @@ def write_renders(pictures: list, out: Path, size: int = 160) -> None:
     for gv, gf, *preds in pictures:
         cam = frame_mesh(gv, width=size, height=size)
         rows.append(side_by_side([render_mesh(v, f, cam).image for v, f in ((gv, gf), *preds)]))
-    grid = torch.cat(rows)  # every row: the same four square images
+    grid = torch.cat(rows)  # every row: the same number of square images
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_bytes(png_bytes(grid))
 

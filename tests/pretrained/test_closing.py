@@ -8,7 +8,7 @@ import torch
 
 from tests.helpers import assert_valid_mesh
 from topomesh.geometry import SparseGrid, flexicubes, shapes
-from topomesh.pretrained.closing import RULES, close_decoded
+from topomesh.pretrained.closing import RELAX_ROUNDS, RULES, close_decoded
 
 RES = 16
 
@@ -56,6 +56,43 @@ def test_removed_cells_are_closed_watertight_keeping_the_decoded_vertices(device
         # the removed cells had all their corners predicted: closing puts back the surface cells among
         # them, so the mesh has the triangles of the grid before the removal
         assert closed.faces.shape == _decoded(sdf, device)[2].faces.shape
+
+
+def test_relaxing_the_placed_vertices_brings_a_patch_onto_a_face(device):
+    """A flat face 0.16 voxel above a lattice plane with a patch of its cells gone: FlexiCubes' default
+    placement puts the vertices closing adds at the crossing edges' midpoints, 0.34 voxel off the face;
+    relaxing them towards their neighbours brings them onto it, keeps every vertex in its own cell and
+    the decoder's vertices where they were, and leaves the mesh watertight."""
+    res = 24
+
+    def sdf(p):
+        return shapes.box(p, half=(0.7, 0.7, 0.43))  # the top face at z = 17.16 voxels
+
+    full = shapes.band_coords(sdf, res).to(device)
+    top = full[:, 2] >= 16
+    hole = top & ((full[:, :2] - res / 2).abs() < 2).all(dim=1)
+    grid = SparseGrid.from_coords(full[~hole], res)
+    s = shapes.sample_corners(grid, sdf)
+    mesh = flexicubes(grid, occ=s < 0, u=s.abs())
+    assert mesh.topology.num_open_edges > 0
+    decoded = _rows(mesh.verts[torch.unique(mesh.faces)])
+    off = {}
+    for relax in (0, RELAX_ROUNDS):
+        record = close_decoded(grid, s < 0, mesh, relax=relax)[0]
+        closed = record.to_mesh()
+        assert_valid_mesh(closed.verts, closed.faces, watertight=True)
+        assert decoded <= _rows(closed.verts)
+        used = torch.arange(4, device=device)[None, :] < record.topology().num_groups[:, None]  # (N, 4)
+        lo = record.coords[:, None, :].expand(-1, 4, -1)[used].to(record.verts.dtype)
+        v = record.verts[used]
+        assert bool(((v >= lo - 1e-6) & (v <= lo + 1 + 1e-6)).all())  # inside its own cell
+        placed = torch.tensor([r not in decoded for r in (tuple(round(float(x), 5) for x in q) for q in v.cpu())],
+                              device=device)
+        off[relax] = float(sdf(shapes.grid_to_world(v[placed], res)).abs().mean() * res / 2)  # voxels
+    assert off[0] > 0.3 and off[RELAX_ROUNDS] < 0.5 * off[0], off
+    for bad in (-1, 1.5, True):
+        with pytest.raises(ValueError, match="relax"):
+            close_decoded(grid, s < 0, mesh, relax=bad)
 
 
 def _area_volume(verts: torch.Tensor, faces: torch.Tensor) -> tuple[float, float]:

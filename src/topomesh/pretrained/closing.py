@@ -26,7 +26,7 @@ import torch
 import warp as wp
 
 from topomesh.geometry import dmc_tables as T
-from topomesh.geometry.dmc import split_bits_from_quads
+from topomesh.geometry.dmc import DMCTopology, split_bits_from_quads
 from topomesh.geometry.dmc_grid import DMCGrid
 from topomesh.geometry.flexicubes import DMCMesh, flexicubes
 from topomesh.geometry.grid import SparseGrid, point_keys
@@ -35,6 +35,7 @@ from topomesh.utils.warp_setup import init_warp
 
 MAX_ROUNDS = 64
 MIN_VOTES = 3  # of the 6 rays, ties inside (4 scored 0.006 F1 lower on the shared meshes at 128^3)
+RELAX_ROUNDS = 4  # smoothing rounds for the vertices closing placed (more changed nothing on the shared meshes at 64^3)
 RULES = ("vote", "flood")
 
 
@@ -146,20 +147,60 @@ def _vertex_table(mesh: DMCMesh) -> torch.Tensor:
     return table
 
 
+def relax_placed(table: torch.Tensor, topo: DMCTopology, fixed: torch.Tensor, rounds: int) -> torch.Tensor:
+    """Smooth the dual vertices that closing placed, the decoder's staying where they are.
+
+    FlexiCubes' default placement (edge midpoints) leaves the vertices of the added cells in a
+    staircase about the grid's planes. Each round moves every vertex of a voxel not ``fixed`` to the
+    mean of its neighbours along the quads' edges, kept inside its own cell (the record's rule), so a
+    patch spans its rim of decoded vertices instead. Like any Laplacian smoothing it flattens a curved
+    patch a little (about 0.04 voxel on a sphere of radius 5 voxels); Taubin's shrink-free variant
+    scored 0.003 ANC lower on the shared meshes at 64^3.
+
+    Args:
+        table: (N, 4, 3) dual vertices per (voxel, group) of ``topo``'s grid.  topo: the closed topology.
+        fixed: (N,) bool voxels whose vertices stay.  rounds: smoothing rounds (0: ``table`` as it is).
+    Returns:
+        (N, 4, 3) the table with the free vertices moved.
+    """
+    vv, vg = topo.vert_voxel, topo.vert_group
+    free = ~fixed[vv]
+    if rounds == 0 or not bool(free.any()) or topo.quads.shape[0] == 0:
+        return table
+    pos = table[vv, vg]
+    q = topo.quads
+    a, b = q.reshape(-1), q.roll(-1, dims=1).reshape(-1)  # each quad's 4 edges, both directions below
+    src, dst = torch.cat((a, b)), torch.cat((b, a))
+    deg = torch.zeros(pos.shape[0], dtype=pos.dtype, device=pos.device)
+    deg.index_add_(0, src, torch.ones(src.shape[0], dtype=pos.dtype, device=pos.device))
+    move = (free & (deg > 0))[:, None]
+    lo = topo.grid.coords[vv].to(pos.dtype)
+    for _ in range(rounds):
+        mean = torch.zeros_like(pos).index_add_(0, src, pos[dst]) / deg.clamp(min=1)[:, None]
+        pos = torch.where(move, torch.minimum(torch.maximum(mean, lo), lo + 1), pos)
+    out = table.clone()
+    out[vv[free], vg[free]] = pos[free]
+    return out
+
+
 def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh, rule: str = "vote",
-                  min_votes: int = MIN_VOTES) -> tuple[DMCGrid, int]:
+                  min_votes: int = MIN_VOTES, relax: int = RELAX_ROUNDS) -> tuple[DMCGrid, int]:
     """A watertight DMC record of a decoded shape (module docstring).
 
     Args:
         grid: the decoded sparse grid (N voxels, C corners).  occ: (C,) bool its corner occupancy.
         mesh: its inference mesh (2 triangles per quad) in grid units.
         rule, min_votes: see ``LatticeOccupancy``.
+        relax: rounds of ``relax_placed`` for the vertices that closing placed (0: FlexiCubes' default
+            placement as it is).
     Returns:
         (record, added): the closed ``DMCGrid`` in grid units (origin 0, voxel size 1) and the number
         of voxels added.
     """
     if mesh.split_02 is None:
         raise ValueError("close_decoded needs an inference mesh (2 triangles per quad)")
+    if isinstance(relax, bool) or int(relax) != relax or relax < 0:
+        raise ValueError(f"relax must be a whole number >= 0, got {relax!r}")
     res = grid.res
     if grid.num_voxels == 0:  # nothing decoded: an empty record
         dev = grid.device
@@ -193,6 +234,9 @@ def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh, rule: str 
     keep_src = first[same]
     table[keep_src] = _vertex_table(mesh)[same]
     bits[keep_src] = split_bits_from_quads(src, mesh.split_02)[same]
+    fixed = torch.zeros(g.num_voxels, dtype=torch.bool, device=g.device)
+    fixed[keep_src] = True
+    table = relax_placed(table, topo, fixed, int(relax))
     surface = topo.num_groups > 0
     return DMCGrid(res=res, coords=g.coords[surface], corner_occ=o[g.voxel_corners][surface], verts=table[surface],
                    split_bits=bits[surface]), added
