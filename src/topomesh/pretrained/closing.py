@@ -10,8 +10,9 @@ sees the rim around it. Corners on the lattice boundary are outside: their outwa
 cells. It then adds the missing cells of every crossing edge until none lacks a cell. A closed
 occupancy on every cell of every crossing edge is what makes DMC watertight. Voxels whose case and
 ambiguity rule are unchanged keep the decoder's vertices and quad splits; the added ones (and any whose
-case or rule changed) get FlexiCubes' default placement (edge midpoints, equal weights). Tensors stay
-on the input's device.
+case or rule changed) get FlexiCubes' default placement (edge midpoints, equal weights), then a few
+rounds of smoothing towards their neighbours (``relax_placed``), so that a patch spans the decoded
+rim around it instead of sitting up to half a voxel off it. Tensors stay on the input's device.
 
 The earlier rule (``rule="flood"``, the remesher's: outside if reachable from the lattice boundary
 through corners not predicted inside) leaks through every hole of the band and wherever the decoder
