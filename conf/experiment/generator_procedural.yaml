@@ -1,6 +1,6 @@
 # @package _global_
 # The shipped CPU demo generator (src/topomesh/generation/weights/generator.pt): 4 procedural families
-# (80 shapes each; hash splits 75 / 5 / 20 %) at res 32 (the shipped CPU Topo-VAE trained there first, then
+# (320 shapes each; hash splits 75 / 5 / 20 %; 80 each scored 0.044 worse held-out 1-NNA) at res 32 (the shipped CPU Topo-VAE trained there first, then
 # at 64^3, then its decoder alone at 128^3, which kept the latents; 8^3 latents) encoded by the shipped
 # Topo-VAE, the small two-stage generator, 12,000 steps on one CPU core; the test samples every family
 # against its held-out shapes. The lead's GPU run on the full corpus is experiment=generator_corpus.
@@ -32,7 +32,7 @@ data:
       sources:
         cad:
           source:
-            num_shapes: 320
+            num_shapes: 1280
             kinds: [box, cylinder, tube, bracket]
         pybullet: null
         shared: null
