@@ -25,8 +25,8 @@ class SweepError(ValueError):
     """A sweep folder without usable runs."""
 
 
-# overrides that continue a run rather than define a variant
-IGNORED_OVERRIDES = ("ckpt_path",)
+# overrides that continue a run or set how fast it runs rather than define a variant
+IGNORED_OVERRIDES = ("ckpt_path", "torch_threads")
 
 
 def read_overrides(run: Path, sweep_dir: Path | None = None) -> dict[str, str]:

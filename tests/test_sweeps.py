@@ -84,12 +84,12 @@ def test_collect_sweep_on_synthetic_runs(tmp_path):
     (tmp_path / "2" / "heldout").mkdir(parents=True)
     (tmp_path / "2" / ".hydra").mkdir()
     (tmp_path / "2" / ".hydra" / "overrides.yaml").write_text("- +decoder=coupled\n- ckpt_path=last\n"
-                                                             "- experiment=smoke\n")
+                                                             "- experiment=smoke\n- torch_threads=1\n")
     (tmp_path / "2" / "heldout" / "metrics.json").write_text(json.dumps({"test/cd": 0.05}))
     (tmp_path / "2" / "metrics.json").write_text(json.dumps({"train/loss": 0.5}))  # its training: no row
     assert collect_sweep.main([str(tmp_path), "--out", str(tmp_path / "table")]) == 0
     rows = list(csv.DictReader((tmp_path / "table" / "sweep.csv").open()))
-    # only the swept key is a column (not experiment, nor the resume's ckpt_path)
+    # only the swept key is a column (not experiment, nor the resume's ckpt_path, nor torch_threads)
     assert list(rows[0]) == ["run", "decoder", "test/cd", "test/f1", "test/f1_sharp", "test/anc"]
     assert [r["decoder"] for r in rows] == ["flexi_decoupled", "flexi", "coupled"]
     assert [r["run"] for r in rows] == ["0", "1", "2/heldout"]
