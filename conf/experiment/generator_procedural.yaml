@@ -1,8 +1,9 @@
 # @package _global_
 # The shipped CPU demo generator (src/topomesh/generation/weights/generator.pt): 4 procedural families
-# (320 shapes each; hash splits 75 / 5 / 20 %; 80 each scored 0.044 worse held-out 1-NNA) at res 32 (the shipped CPU Topo-VAE trained there first, then
-# at 64^3, then its decoder alone at 128^3, which kept the latents; 8^3 latents) encoded by the shipped
-# Topo-VAE, the small two-stage generator, 12,000 steps on one CPU core; the test samples every family
+# (320 shapes each, hash splits 75 / 5 / 20 %; 80 each gave a held-out 1-NNA 0.044 worse) at res 32
+# (the shipped CPU Topo-VAE trained there first, then at 64^3, then its decoder alone at 128^3, which
+# kept the latents; 8^3 latents) encoded by the shipped Topo-VAE, the small two-stage generator, 12,000
+# steps on one CPU core (49 minutes); the test samples every family
 # against its held-out shapes. The lead's GPU run on the full corpus is experiment=generator_corpus.
 #   python train.py experiment=generator_procedural
 defaults:
