@@ -220,6 +220,7 @@ def test_the_shipped_model_card_is_the_one_its_weights_generate():
     head = card.split("## Provenance")[0]
     assert "training items" in head and "_training_items" not in head
     # each held-out block says what was scored: the decoder's own mesh, or the closed output
-    assert "shared meshes, holes closed (the watertight meshes topomesh-reconstruct writes):" in head
+    assert "shared meshes, holes closed by the six-ray vote, placed vertices relaxed (the watertight meshes " \
+           "topomesh-reconstruct writes):" in head
     assert "_closed" not in head
     assert (DEFAULT_WEIGHTS.parent.parent / "MODEL_CARD.md").read_text() == card
