@@ -36,9 +36,9 @@ from topomesh.pretrained.weights import load_autoencoder
 from topomesh.remesh.io import MESH_SUFFIXES
 
 ROOT = Path(__file__).resolve().parents[2]
-VARIANTS = ("decoder", "flood", "vote_midpoints", "vote")
 CLOSINGS = {"flood": {"rule": "flood", "relax": 0}, "vote_midpoints": {"rule": "vote", "relax": 0},
             "vote": {"rule": "vote"}}  # the last: the defaults
+VARIANTS = ("decoder", *CLOSINGS)
 METRICS = ("f1", "f1_sharp", "anc", "cd")
 
 

@@ -54,8 +54,7 @@ class LatticeOccupancy:
     def __init__(self, grid: SparseGrid, occ: torch.Tensor, rule: str = "vote", min_votes: int = MIN_VOTES):
         if rule not in RULES:
             raise ValueError(f"rule must be one of {RULES}, got {rule!r}")
-        if isinstance(min_votes, bool) or int(min_votes) != min_votes or not 1 <= min_votes <= 6:
-            raise ValueError(f"min_votes must be a whole number in [1, 6], got {min_votes!r}")
+        _check_whole("min_votes", min_votes, 1, 6)
         res = self.res = grid.res
         self.rule, self.min_votes = rule, int(min_votes)
         self.keys = point_keys(grid.corners, res)  # ascending: corners are sorted by key
@@ -101,6 +100,13 @@ class LatticeOccupancy:
                 hit = valid & (keys[i] // r == q // r)
                 votes += (hit & occ[i]).long()
         return (votes >= self.min_votes) & ~_on_boundary(points, self.res)
+
+
+def _check_whole(name: str, value, lo: int, hi: int | None = None) -> None:
+    """ValueError unless ``value`` is a whole number in [lo, hi] (no upper bound when ``hi`` is None)."""
+    if isinstance(value, bool) or int(value) != value or value < lo or (hi is not None and value > hi):
+        span = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+        raise ValueError(f"{name} must be a whole number {span}, got {value!r}")
 
 
 class _warp_stream:
@@ -200,8 +206,7 @@ def close_decoded(grid: SparseGrid, occ: torch.Tensor, mesh: DMCMesh, rule: str 
     """
     if mesh.split_02 is None:
         raise ValueError("close_decoded needs an inference mesh (2 triangles per quad)")
-    if isinstance(relax, bool) or int(relax) != relax or relax < 0:
-        raise ValueError(f"relax must be a whole number >= 0, got {relax!r}")
+    _check_whole("relax", relax, 0)
     res = grid.res
     if grid.num_voxels == 0:  # nothing decoded: an empty record
         dev = grid.device
