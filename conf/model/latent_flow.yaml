@@ -22,6 +22,7 @@ sample_shift: 1.0
 test_samples: null      # per class; null: as many as the class has test shapes
 test_points: 2048
 test_baseline: true     # also score training shapes decoded by the VAE (the reference level)
+test_stage2: false      # also score stage 2 alone: features sampled on those training shapes' voxel sets
 render_size: 128
 decode_batch_size: 16
 seed: ${seed}

@@ -194,3 +194,25 @@ def test_both_stages_learn_two_class_conditional_patterns():
             iou = len(got & ref) / max(len(got | ref), 1)
             assert iou > 0.8, (name, iou)
             assert torch.allclose(z.feats.mean(0), value, atol=0.3), (name, z.feats.mean(0))
+
+
+def test_stage_two_alone_samples_features_on_the_given_voxel_sets():
+    gen = tiny()
+    randomise(gen)
+    sets = [torch.tensor([[3, 1, 1], [1, 1, 1], [2, 1, 1]]), torch.tensor([[7, 7, 7]]),
+            torch.tensor([[0, 0, 0], [0, 0, 1]])]
+    a = gen.sample_on(sets, "shell", steps=2, seed=5, batch_size=3)
+    b = gen.sample_on(sets, "shell", steps=2, seed=5, batch_size=1)
+    for s, x, y in zip(sets, a, b, strict=True):
+        assert torch.equal(x.coords, torch.unique(s, dim=0)) and x.label == "shell" and x.latent_res == 8
+        assert x.feats.shape == (s.shape[0], 4) and bool(torch.isfinite(x.feats).all())
+        assert torch.allclose(x.feats, y.feats, rtol=1e-4, atol=1e-4)  # the batch does not change an item
+    # the features follow the class and the seed
+    assert not torch.allclose(a[0].feats, gen.sample_on(sets[:1], "plane", steps=2, seed=5)[0].feats)
+    assert not torch.allclose(a[0].feats, gen.sample_on(sets[:1], "shell", steps=2, seed=6)[0].feats)
+    with pytest.raises(ValueError, match=r"outside \[0, 8\)"):
+        gen.sample_on([torch.tensor([[8, 0, 0]])])
+    with pytest.raises(ValueError, match="non-empty"):
+        gen.sample_on([torch.zeros(0, 3, dtype=torch.long)])
+    with pytest.raises(UnknownClassError):
+        gen.sample_on(sets, "gear")

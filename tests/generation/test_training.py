@@ -24,7 +24,8 @@ from topomesh.pretrained import load_autoencoder
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory, cache_dir):
     tmp = tmp_path_factory.mktemp("gen_smoke")
-    cfg = compose_cfg("train", tmp, ["experiment=generator_smoke", *QUIET, "data.progress=false"], cache=cache_dir)
+    cfg = compose_cfg("train", tmp, ["experiment=generator_smoke", *QUIET, "data.progress=false",
+                                         "model.test_stage2=true"], cache=cache_dir)
     metrics = run_train(cfg)
     return tmp / "run", metrics
 
@@ -40,10 +41,12 @@ def test_the_smoke_experiment_trains_and_tests(smoke_run):
     assert metrics["test/num_refs"] == 2 and "val/loss" in metrics
     report = (run / "test" / "generation" / "report.md").read_text()
     assert "| box |" in report and "| tube |" in report and "Baseline" in report
+    assert "Stage 2 alone" in report and 0.0 <= metrics["test/stage2/1nna"] <= 1.0
     assert (run / "test" / "generation" / "box.png").is_file()
     assert len(list((run / "test" / "generation" / "samples" / "tube").glob("*.obj"))) == 2
     saved = json.loads((run / "test" / "generation" / "metrics.json").read_text())
     assert saved["mean"]["1nna"] == pytest.approx(metrics["test/1nna"])
+    assert set(saved["stage2"]) == {"box", "tube"} and saved["stage2"]["box"]["watertight"] == 1.0
 
 
 def test_the_run_exports_the_generator_it_trained(smoke_run, tmp_path):

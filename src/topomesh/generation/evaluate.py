@@ -8,7 +8,10 @@ For each class, ``num_samples`` shapes (default: as many as the class has refere
 that 1-NNA wants) are sampled, decoded (watertight by closing) and compared with
 ``metrics.evaluate_sets``. ``baseline`` (optional): training latents of that class decoded by the
 same VAE and scored the same way: the numbers a generator that reproduced the training shapes
-exactly would get, the reference level for the VAE at hand. Files under ``out_dir``: ``<class>.png``
+exactly would get, the reference level for the VAE at hand. ``structures`` (optional): per class,
+latents whose voxel sets stage 2 samples features on (``LatentGenerator.sample_on``; the training
+shapes' own, say), scored the same way: stage 2 alone, without stage 1's errors, so that the gap
+between samples and baseline splits into the two stages' shares. Files under ``out_dir``: ``<class>.png``
 (a grid of sample renders), ``samples/<class>/<k>.obj``, ``metrics.json`` and ``report.md``.
 """
 
@@ -84,17 +87,19 @@ def _mean(rows: Sequence[dict], key: str) -> float:
 def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, references: Mapping[str, Sequence[Reference]],
                        *, num_samples: int | None = None, steps: int = 25, cfg: float = 3.0, shift: float = 1.0,
                        seed: int = 0, points: int = 2048,
-                       baseline: Mapping[str, Sequence[GeneratedLatent]] | None = None, out_dir=None,
+                       baseline: Mapping[str, Sequence[GeneratedLatent]] | None = None,
+                       structures: Mapping[str, Sequence[GeneratedLatent]] | None = None, out_dir=None,
                        render_size: int = 128, max_renders: int = 16, decode_batch_size: int = 16,
                        sample_batch_size: int = 64) -> dict:
     """Evaluate every class of ``references`` that the generator knows (module docstring).
 
     Returns:
-        {"classes": {name: metrics}, "mean": metrics averaged over classes, "baseline": {name: metrics}
-        (when given), "seconds": {"sample", "decode", "metrics"}, "settings": {...}}.
+        {"classes": {name: metrics}, "mean": metrics averaged over classes, "baseline" and "stage2":
+        {name: metrics} with "baseline_mean" and "stage2_mean" (when given), "seconds": {"sample",
+        "decode", "metrics"}, "settings": {...}}.
     """
     dev = generator.latent_mean.device
-    per_class, base, timing = {}, {}, {"sample": 0.0, "decode": 0.0, "metrics": 0.0}
+    per_class, base, stage2, timing = {}, {}, {}, {"sample": 0.0, "decode": 0.0, "metrics": 0.0}
     out = Path(out_dir) if out_dir is not None else None
     for k, (name, refs) in enumerate(references.items()):
         if name not in generator.classes or not refs:
@@ -113,6 +118,11 @@ def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, referen
         if baseline and baseline.get(name):
             recon = decode_latents(vae, list(baseline[name]), batch_size=decode_batch_size)
             base[name] = evaluate_sets([(m.verts, m.faces) for m in recon], clouds, sharp, points, seed)
+        if structures and structures.get(name):
+            on = generator.sample_on([s.coords for s in structures[name]], name, steps=steps, cfg=cfg,
+                                     shift=shift, seed=seed + 7919 * k, batch_size=sample_batch_size)
+            fixed = decode_latents(vae, on, batch_size=decode_batch_size)
+            stage2[name] = evaluate_sets([(m.verts, m.faces) for m in fixed], clouds, sharp, points, seed)
         t3 = time.perf_counter()
         timing["sample"] += t1 - t0
         timing["decode"] += t2 - t1
@@ -123,9 +133,10 @@ def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, referen
               "seconds": timing, "device": str(dev),
               "settings": {"steps": steps, "cfg": cfg, "shift": shift, "seed": seed, "points": points,
                            "num_samples": num_samples}}
-    if base:
-        result["baseline"] = base
-        result["baseline_mean"] = {key: _mean(list(base.values()), key) for key in REPORTED}
+    for key, rows in (("baseline", base), ("stage2", stage2)):
+        if rows:
+            result[key] = rows
+            result[f"{key}_mean"] = {k: _mean(list(rows.values()), k) for k in REPORTED}
     if out is not None:
         atomic_write(out / "metrics.json", json.dumps(result, indent=2, sort_keys=True).encode())
         atomic_write(out / "report.md", report_markdown(result).encode())
@@ -167,6 +178,9 @@ def report_markdown(result: dict) -> str:
     if result.get("baseline"):
         lines += ["## Baseline: training shapes decoded by the same VAE", "",
                   *table(result["baseline"], result["baseline_mean"]), ""]
+    if result.get("stage2"):
+        lines += ["## Stage 2 alone: features sampled on the training shapes' voxel sets", "",
+                  *table(result["stage2"], result["stage2_mean"]), ""]
     sec = result["seconds"]
     lines += [f"Seconds: sampling {sec['sample']:.2f}, decoding {sec['decode']:.2f}, metrics {sec['metrics']:.2f}.", ""]
     for name in result["classes"]:

@@ -228,6 +228,42 @@ class LatentGenerator(nn.Module):
             self.train(was_training)
         return out
 
+    @torch.no_grad()
+    def sample_on(self, structures: Sequence[torch.Tensor], class_name: str | None = None, *, steps: int = 25,
+                  cfg: float = 3.0, seed: int = 0, latent_res: int | None = None, batch_size: int = 64,
+                  shift: float = 1.0) -> list[GeneratedLatent]:
+        """Stage 2 alone: latents sampled on given voxel sets (each (N_k, 3) int64 in [0, latent_res)),
+        for example the training shapes' own, which tells how much of a gap the features make without the
+        structure stage's errors. Item k's noise is seeded as in ``sample``."""
+        if steps < 1 or batch_size < 1:
+            raise ValueError(f"steps and batch_size must be >= 1, got {steps} and {batch_size}")
+        r = self.latent_res if latent_res is None else int(latent_res)
+        for k, c in enumerate(structures):
+            if c.ndim != 2 or c.shape[1] != 3 or c.shape[0] == 0:
+                raise ValueError(f"structure {k} must be a non-empty (N, 3) voxel set, got {tuple(c.shape)}")
+            if int(c.min()) < 0 or int(c.max()) >= r:
+                raise ValueError(f"structure {k} has voxels outside [0, {r})")
+        label = self.label_id(class_name)
+        dev = self.latent_mean.device
+        out: list[GeneratedLatent] = []
+        was_training = self.training
+        self.eval()
+        try:
+            for start in range(0, len(structures), batch_size):
+                part = [torch.unique(c.long(), dim=0) for c in structures[start:start + batch_size]]
+                b = len(part)
+                gens = [torch.Generator().manual_seed(int(seed) * 1_000_003 + start + k) for k in range(b)]
+                coords = torch.cat([torch.cat([torch.full((c.shape[0], 1), k), c], 1) for k, c in enumerate(part)])
+                labels = torch.full((b,), label, dtype=torch.long, device=dev)
+                feats = self.sample_features(coords.to(dev), labels, r, steps, cfg, shift, gens)
+                off = 0
+                for c in part:
+                    out.append(GeneratedLatent(c, feats[off:off + c.shape[0]].float().cpu(), class_name, r))
+                    off += c.shape[0]
+        finally:
+            self.train(was_training)
+        return out
+
     def spec(self) -> dict:
         """Plain description of the whole generator (the weights file's ``config``)."""
         return {"structure": self.structure.spec(), "dit": self.dit.spec(), "classes": list(self.classes),

@@ -52,7 +52,9 @@ class LatentFlowModule(L.LightningModule):
         sample_steps, sample_cfg, sample_shift: sampling in test.
         test_samples: shapes sampled per class in test (None: as many as its test items).
         test_points: points per shape for the metrics.  test_baseline: also score training shapes
-            decoded by the VAE (the reference level).  render_size: of the render tiles.
+            decoded by the VAE (the reference level).  test_stage2: also score stage 2 alone, features
+            sampled on those training shapes' voxel sets (``evaluate_generator``).  render_size: of the
+            render tiles.
         seed: base of the per-step seeding.  export: write ``generator.pt`` at the end of fitting.
     """
 
@@ -63,7 +65,8 @@ class LatentFlowModule(L.LightningModule):
                  structure_weight: float = 1.0, latent_weight: float = 1.0, threshold: float = 0.0,
                  sample_steps: int = 25, sample_cfg: float = 3.0, sample_shift: float = 1.0,
                  test_samples: int | None = None, test_points: int = 2048, test_baseline: bool = True,
-                 render_size: int = 128, decode_batch_size: int = 16, seed: int = 0, export: bool = True):
+                 test_stage2: bool = False, render_size: int = 128, decode_batch_size: int = 16, seed: int = 0,
+                 export: bool = True):
         super().__init__()
         if not 0.0 <= label_dropout <= 1.0:
             raise ValueError(f"label_dropout must be in [0, 1], got {label_dropout}")
@@ -87,6 +90,7 @@ class LatentFlowModule(L.LightningModule):
         self.sample_steps, self.sample_cfg = int(sample_steps), float(sample_cfg)
         self.sample_shift = float(sample_shift)
         self.test_samples, self.test_points, self.test_baseline = test_samples, int(test_points), bool(test_baseline)
+        self.test_stage2 = bool(test_stage2)
         self.render_size, self.decode_batch_size = int(render_size), int(decode_batch_size)
         self.seed, self.export = int(seed), bool(export)
         self.test_prefix = "test"
@@ -171,10 +175,12 @@ class LatentFlowModule(L.LightningModule):
             return
         folder = Path(self.trainer.default_root_dir) / self.test_prefix / "generation"
         t0 = time.perf_counter()
+        train = self._baseline_latents() if self.test_baseline or self.test_stage2 else None
         result = evaluate_generator(self.generator, self.vae(), self._refs, num_samples=self.test_samples,
                                     steps=self.sample_steps, cfg=self.sample_cfg, shift=self.sample_shift,
                                     seed=self.seed, points=self.test_points,
-                                    baseline=self._baseline_latents() if self.test_baseline else None,
+                                    baseline=train if self.test_baseline else None,
+                                    structures=train if self.test_stage2 else None,
                                     out_dir=folder if self.trainer.is_global_zero else None,
                                     render_size=self.render_size, decode_batch_size=self.decode_batch_size)
         logged = {f"{self.test_prefix}/{k}": float(v) for k, v in result["mean"].items()
@@ -182,6 +188,9 @@ class LatentFlowModule(L.LightningModule):
         for name, m in result["classes"].items():
             logged.update({f"{self.test_prefix}/{name}/{k}": float(v) for k, v in m.items()
                            if k in ("1nna", "cov", "mmd", "watertight") and not math.isnan(v)})
+        for part in ("baseline", "stage2"):
+            logged.update({f"{self.test_prefix}/{part}/{k}": float(v) for k, v in result.get(f"{part}_mean", {}).items()
+                           if k in ("1nna", "cov", "mmd") and not math.isnan(v)})
         logged[f"{self.test_prefix}/seconds"] = time.perf_counter() - t0
         self.log_dict(logged)
 
