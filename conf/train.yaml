@@ -29,6 +29,7 @@ test: true
 # hydra.run.dir=<the interrupted run's folder>)
 ckpt_path: null
 init_weights: null   # start the network from a weights file, a run's checkpoint or "shipped" (fine-tuning; a new run)
+init_new: []         # generators: modules the init_weights file lacks, kept fresh (e.g. [structure.refine])
 # multi-resolution test after the final one: null, a list (e.g. [32, 64, 128]) or "trained" (every stage
 # of callbacks.progressive_resolution); metrics test_res<r>/*, meshes under <run>/test_res<r>
 eval_resolutions: null

@@ -9,6 +9,8 @@ structure:
   patch_size: 2
   mlp_ratio: 4.0
   pos_freqs: 6
+  conv_blocks: 0       # full-resolution 3^3 conv refinement blocks after the transformer (ConvRefine)
+  conv_channels: 32
 dit:
   channels: 256
   depth: 6

@@ -7,6 +7,8 @@ structure:
   patch_size: 2
   mlp_ratio: 4.0
   pos_freqs: 6
+  conv_blocks: 0       # full-resolution 3^3 conv refinement blocks after the transformer (ConvRefine)
+  conv_channels: 32
 dit:
   channels: 64
   depth: 3

@@ -7,6 +7,8 @@ structure:            # stage 1: DiT over p^3 patches of the dense latent occupa
   patch_size: 2
   mlp_ratio: 2.0
   pos_freqs: 4
+  conv_blocks: 0       # full-resolution 3^3 conv refinement blocks after the transformer (ConvRefine)
+  conv_channels: 32
 dit:                  # stage 2: sparse DiT over the occupied latent voxels
   channels: 32
   depth: 2

@@ -14,6 +14,7 @@ label_dropout: 0.1      # classifier-free guidance: a step's item trains uncondi
 t_sampling: logit_normal  # or uniform
 structure_weight: 1.0
 latent_weight: 1.0
+trained_stages: [structure, latent]  # a stage left out is frozen (e.g. a new structure stage beside a trained DiT)
 threshold: 0.0          # of the sampled occupancy signal (-1 empty, +1 occupied)
 # test: sampling and evaluation (per class against the test split; generation.evaluate)
 sample_steps: 25

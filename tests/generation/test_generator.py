@@ -216,3 +216,40 @@ def test_stage_two_alone_samples_features_on_the_given_voxel_sets():
         gen.sample_on([torch.zeros(0, 3, dtype=torch.long)])
     with pytest.raises(UnknownClassError):
         gen.sample_on(sets, "gear")
+
+
+def test_the_structure_refinement_starts_as_the_transformer_alone():
+    plain = StructureFlow(2, 32, 2, 2, 2, 2.0, 4)
+    randomise(plain)
+    refined = StructureFlow(2, 32, 2, 2, 2, 2.0, 4, conv_blocks=2, conv_channels=8)
+    missing, unexpected = refined.load_state_dict(plain.state_dict(), strict=False)
+    assert not unexpected and missing and all(k.startswith("refine.") for k in missing)
+    x, t, lab = torch.randn(2, 1, 8, 8, 8), torch.tensor([0.2, 0.9]), torch.tensor([0, 1])
+    assert torch.equal(refined(x, t, lab), plain(x, t, lab))  # its last convolution starts at zero
+    randomise(refined.refine)
+    for r in (8, 16):  # still any resolution divisible by the patch size
+        out = refined(torch.randn(1, 1, r, r, r), t[:1], lab[:1])
+        assert out.shape == (1, 1, r, r, r) and bool(torch.isfinite(out).all())
+    assert not torch.allclose(refined(x, t, lab), plain(x, t, lab))
+    assert refined.spec()["conv_blocks"] == 2 and "conv_blocks" not in plain.spec()  # old files keep their spec
+    rebuilt = StructureFlow(**refined.spec())
+    assert len(rebuilt.refine.blocks) == 2 and rebuilt.refine.out.in_channels == 8
+    with pytest.raises(ValueError, match="conv_blocks must be >= 0"):
+        StructureFlow(2, conv_blocks=-1)
+
+
+def test_a_stage_left_out_has_no_loss_and_no_gradient():
+    gen = tiny()
+    randomise(gen)
+    coords = torch.tensor([[0, 1, 1, 1], [0, 2, 1, 1], [1, 3, 3, 3]])
+    feats, labels = torch.randn(3, 4), torch.tensor([0, 1])
+    terms = gen.losses(coords, feats, labels, 8, stages=["structure"])
+    assert float(terms["latent"]) == 0.0 and float(terms["structure"]) > 0
+    terms["structure"].backward()
+    assert all(p.grad is None for p in gen.dit.parameters())
+    assert any(p.grad is not None and bool(p.grad.abs().sum() > 0) for p in gen.structure.parameters())
+    both = gen.losses(coords, feats, labels, 8, generator=torch.Generator().manual_seed(1))
+    one = gen.losses(coords, feats, labels, 8, generator=torch.Generator().manual_seed(1), stages=["latent"])
+    assert torch.equal(both["latent"], one["latent"])  # a stage's noise does not depend on the other's
+    with pytest.raises(ValueError, match="unknown generator stages"):
+        gen.losses(coords, feats, labels, 8, stages=["dit"])

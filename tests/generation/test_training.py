@@ -174,3 +174,40 @@ def test_init_weights_keeps_the_datas_latent_statistics_and_refuses_other_classe
         init_network(model, str(run / "generator.pt"))
     with pytest.raises(ConfigError, match="init_weights"):
         init_network(model, str(tmp_path / "missing.pt"))
+
+
+def test_a_new_structure_stage_trains_beside_a_frozen_dit(smoke_run, tmp_path, cache_dir):
+    """init_weights + init_new + trained_stages: the file's DiT stays as it was, stage 1 (with the new
+    full-resolution refinement, started at zero) trains; stage 2 alone is scored in the test."""
+    run, _ = smoke_run
+    trained, _ = load_generator(run / "generator.pt")
+    cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", *QUIET, "data.progress=false",
+                                          f"init_weights={run / 'generator.pt'}", "init_new=[structure.refine]",
+                                          "model.structure.conv_blocks=1", "model.trained_stages=[structure]",
+                                          "trainer.max_steps=6", "test=false"], cache=cache_dir)
+    run_train(cfg)
+    new, info = load_generator(tmp_path / "run" / "generator.pt")
+    assert info.config["generator"]["structure"]["conv_blocks"] == 1
+    old, now = trained.state_dict(), new.state_dict()
+    assert all(torch.equal(now[k], old[k]) for k in old if k.startswith("dit."))
+    assert any(not torch.equal(now[k], old[k]) for k in old if k.startswith("structure."))
+    assert float(now["structure.refine.out.weight"].abs().max()) > 0  # the zero-started refinement learnt
+
+
+@pytest.mark.parametrize(("overrides", "message"), [
+    (["init_new=[structure.refine]"], "init_weights is not set"),
+    (["init_new=[structure.nothing]", "init_weights=GEN"], "has no module 'structure.nothing'"),
+    (["model.structure.conv_blocks=1", "init_weights=GEN"], "first mismatch: structure.refine"),
+])
+def test_bad_init_new_fails_with_the_reason(smoke_run, tmp_path, overrides, message):
+    gen = str(smoke_run[0] / "generator.pt")
+    cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", *(o.replace("GEN", gen) for o in overrides)])
+    with pytest.raises(ConfigError, match=message):
+        build(cfg)
+
+
+def test_trained_stages_must_name_stages():
+    from topomesh.generation.latent_flow_module import LatentFlowModule
+
+    with pytest.raises(ValueError, match=r"trained_stages must name some of \['structure', 'latent'\]"):
+        LatentFlowModule({}, {}, ["a"], 4, [0.0] * 4, [1.0] * 4, 8, 32, trained_stages=["dit"])

@@ -11,6 +11,7 @@ from __future__ import annotations
 import logging
 import os
 import sys
+from collections.abc import Sequence
 from pathlib import Path
 
 import hydra
@@ -162,15 +163,18 @@ def instantiate_list(cfg: DictConfig | None, what: str) -> list:
     return out
 
 
-def init_network(model, path: str) -> None:
+def init_network(model, path: str, new: Sequence[str] = ()) -> None:
     """Start ``model``'s network (``TopoVAE.net``, or ``LatentFlowModule.generator``) from a weights
     file or a run's checkpoint: its shapes must match (ConfigError naming the first mismatch otherwise).
-    ``shipped``: the package's weights."""
+    ``shipped``: the package's weights. ``new`` (generators): modules of the model, by their dotted
+    prefix (``structure.refine``), that the file may lack; they keep their fresh initialisation."""
     from topomesh.pretrained.weights import DEFAULT_WEIGHTS, WeightsError, network_state
 
     if hasattr(model, "generator"):
-        _init_generator(model, path)
+        _init_generator(model, path, new)
         return
+    if new:
+        raise ConfigError("init_new applies to latent generators only")
     if path == "shipped":
         path = str(DEFAULT_WEIGHTS)
     try:
@@ -194,9 +198,10 @@ def _first_mismatch(own: dict, state: dict) -> str | None:
 _DATA_BUFFERS = ("latent_mean", "latent_std")
 
 
-def _init_generator(model, path: str) -> None:
+def _init_generator(model, path: str, new: Sequence[str] = ()) -> None:
     """``init_network`` for a latent generator: the same classes in the same order (the label embeddings
-    are per class), the networks' shapes equal; the latent statistics stay the data's."""
+    are per class), the networks' shapes equal, but for the modules ``new`` (which keep their
+    initialisation); the latent statistics stay the data's."""
     from topomesh.generation.weights import DEFAULT_GENERATOR, generator_state
     from topomesh.pretrained.weights import WeightsError
 
@@ -212,11 +217,19 @@ def _init_generator(model, path: str) -> None:
         raise ConfigError(f"init_weights: {path} was trained on classes {classes}, this data has "
                           f"{list(gen.classes)} (same names in the same order needed)")
     own = {k: v for k, v in gen.state_dict().items() if k not in _DATA_BUFFERS}
+    prefixes = tuple(f"{m}." for m in new)
+    unknown = [m for m in new if not any(k.startswith(f"{m}.") for k in own)]
+    if unknown:
+        raise ConfigError(f"init_new: this generator has no module {unknown[0]!r}")
+    fresh = {k for k in own if k.startswith(prefixes) and k not in state}
+    own = {k: v for k, v in own.items() if k not in fresh}
     state = {k: v for k, v in state.items() if k not in _DATA_BUFFERS}
     bad = _first_mismatch(own, state)
     if bad:
         raise ConfigError(f"init_weights: {path} does not fit this generator (first mismatch: {bad})")
     gen.load_state_dict(state, strict=False)
+    if fresh:
+        log.info("kept the new modules %s at their initialisation (%d tensors)", list(new), len(fresh))
     log.info("generator initialised from %s (trained at res %s; now res %d)", path,
              config["generator"].get("res"), gen.res)
 
@@ -239,7 +252,9 @@ def build(cfg: DictConfig, extra_callbacks: list | None = None):
     kwargs = datamodule.model_kwargs() if hasattr(datamodule, "model_kwargs") else {}
     model = hydra.utils.instantiate(cfg.model, **kwargs)
     if cfg.get("init_weights"):
-        init_network(model, str(cfg.init_weights))
+        init_network(model, str(cfg.init_weights), list(cfg.get("init_new") or ()))
+    elif cfg.get("init_new"):
+        raise ConfigError("init_new names modules new to init_weights' file, but init_weights is not set")
     callbacks = instantiate_list(cfg.get("callbacks"), "callbacks") + list(extra_callbacks or [])
     loggers = instantiate_list(cfg.get("logger"), "logger")
     trainer = hydra.utils.instantiate(cfg.trainer, callbacks=callbacks, logger=loggers or False)

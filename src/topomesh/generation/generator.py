@@ -24,6 +24,10 @@ from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import StructureFlow, occupancy_grid, occupancy_signal, signal_to_coords
 from topomesh.models.sparse.tensor import SparseVoxelTensor
 
+# the two stages, by the names their losses are logged under; the networks are ``structure`` and ``dit``
+STAGES = ("structure", "latent")
+STAGE_MODULES = {"structure": "structure", "latent": "dit"}
+
 
 class UnknownClassError(ValueError):
     """A class name that the generator was not trained on (the message lists the known ones)."""
@@ -110,27 +114,35 @@ class LatentGenerator(nn.Module):
 
     def losses(self, coords: torch.Tensor, feats: torch.Tensor, labels: torch.Tensor, latent_res: int, *,
                label_dropout: float = 0.1, t_sampling: str = "logit_normal",
-               generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+               generator: torch.Generator | None = None,
+               stages: Sequence[str] = STAGES) -> dict[str, torch.Tensor]:
         """Flow-matching losses of both stages on a batch of latents.
 
         Args:
             coords: (N, 4) int64 (batch, x, y, z) latent voxels.  feats: (N, C) latent means (VAE scale).
             labels: (B,) int64 class labels (``null_label`` for unlabelled items).
             latent_res: R of the latent grid.
+            stages: the stages whose loss is computed; a stage left out gets a zero loss and no forward pass.
         Returns:
             {"structure": scalar, "latent": scalar}.
         """
+        bad = sorted(set(stages) - set(STAGES))
+        if bad:
+            raise ValueError(f"unknown generator stages {bad}; the stages are {list(STAGES)}")
         b, dev = labels.shape[0], labels.device
         lab = self.drop_labels(labels, label_dropout, generator)
+        zero = torch.zeros((), device=dev)
+        # the random draws happen for both stages either way, so a stage's noise does not depend on the other
         x0 = occupancy_signal(occupancy_grid(coords, b, latent_res))
         t = flow.sample_t(b, dev, t_sampling, generator=generator)
         eps = flow.randn(x0.shape, generator, dev)
-        structure = flow.flow_matching_loss(lambda x, tt: self.structure(x, tt, lab), x0, t, eps)
+        structure = flow.flow_matching_loss(lambda x, tt: self.structure(x, tt, lab), x0, t, eps) \
+            if "structure" in stages else zero
         z = SparseVoxelTensor(coords, self.normalize(feats.float()), latent_res, b, validate=False)
         tz = flow.sample_t(b, dev, t_sampling, generator=generator)
         eps_z = flow.randn(z.feats.shape, generator, dev)
         latent = flow.flow_matching_loss(lambda f, tt: self.dit(z.replace(f), tt, lab), z.feats, tz, eps_z,
-                                         t_index=z.batch)
+                                         t_index=z.batch) if "latent" in stages else zero
         return {"structure": structure, "latent": latent}
 
     # -- sampling ----------------------------------------------------------------------------------

@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import lightning as L
@@ -32,7 +32,7 @@ import torch
 
 from topomesh.generation.datamodule import LatentBatch
 from topomesh.generation.evaluate import REPORTED, Reference, evaluate_generator
-from topomesh.generation.generator import GeneratedLatent, LatentGenerator
+from topomesh.generation.generator import STAGE_MODULES, STAGES, GeneratedLatent, LatentGenerator
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import StructureFlow
 from topomesh.generation.weights import CKPT_KEY
@@ -48,6 +48,9 @@ class LatentFlowModule(L.LightningModule):
         label_dropout: probability of training a step's item unconditionally (classifier-free guidance).
         t_sampling: "logit_normal" or "uniform" training times.
         structure_weight, latent_weight: of the two losses.
+        trained_stages: the stages that train ("structure", "latent"); the other's network is frozen
+            and its loss not computed in training (for example a new structure stage beside a trained
+            feature stage).
         threshold: of the sampled occupancy signal.
         sample_steps, sample_cfg, sample_shift: sampling in test.
         test_samples: shapes sampled per class in test (None: as many as its test items).
@@ -62,7 +65,8 @@ class LatentFlowModule(L.LightningModule):
                  latent_mean: list[float], latent_std: list[float], latent_res: int, res: int,
                  vae: Mapping | None = None, optimizer: Callable | None = None, scheduler: Callable | None = None,
                  scheduler_interval: str = "step", label_dropout: float = 0.1, t_sampling: str = "logit_normal",
-                 structure_weight: float = 1.0, latent_weight: float = 1.0, threshold: float = 0.0,
+                 structure_weight: float = 1.0, latent_weight: float = 1.0,
+                 trained_stages: Sequence[str] = STAGES, threshold: float = 0.0,
                  sample_steps: int = 25, sample_cfg: float = 3.0, sample_shift: float = 1.0,
                  test_samples: int | None = None, test_points: int = 2048, test_baseline: bool = True,
                  test_stage2: bool = False, render_size: int = 128, decode_batch_size: int = 16, seed: int = 0,
@@ -87,6 +91,13 @@ class LatentFlowModule(L.LightningModule):
         self.scheduler_interval = scheduler_interval
         self.label_dropout, self.t_sampling = float(label_dropout), t_sampling
         self.structure_weight, self.latent_weight = float(structure_weight), float(latent_weight)
+        self.trained_stages = tuple(trained_stages)
+        bad = sorted(set(self.trained_stages) - set(STAGES))
+        if bad or not self.trained_stages:
+            raise ValueError(f"trained_stages must name some of {list(STAGES)}, got {list(trained_stages)}")
+        for stage, module in STAGE_MODULES.items():
+            if stage not in self.trained_stages:
+                getattr(self.generator, module).requires_grad_(False)
         self.sample_steps, self.sample_cfg = int(sample_steps), float(sample_cfg)
         self.sample_shift = float(sample_shift)
         self.test_samples, self.test_points, self.test_baseline = test_samples, int(test_points), bool(test_baseline)
@@ -102,10 +113,11 @@ class LatentFlowModule(L.LightningModule):
 
     # -- training ----------------------------------------------------------------------------------
 
-    def _losses(self, batch: LatentBatch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+    def _losses(self, batch: LatentBatch, generator: torch.Generator | None = None,
+                stages: Sequence[str] = STAGES) -> dict[str, torch.Tensor]:
         terms = self.generator.losses(batch.coords, batch.feats, batch.labels, batch.latent_res,
                                       label_dropout=self.label_dropout, t_sampling=self.t_sampling,
-                                      generator=generator)
+                                      generator=generator, stages=stages)
         terms["total"] = self.structure_weight * terms["structure"] + self.latent_weight * terms["latent"]
         return terms
 
@@ -113,7 +125,7 @@ class LatentFlowModule(L.LightningModule):
         torch.manual_seed(self.seed * 1_000_003 + self.global_step)
 
     def training_step(self, batch: LatentBatch, batch_idx: int) -> torch.Tensor:
-        terms = self._losses(batch)
+        terms = self._losses(batch, stages=self.trained_stages)
         bs = len(batch)
         self.log("train/loss", terms["total"].detach(), prog_bar=True, batch_size=bs)
         self.log("train/loss/structure", terms["structure"].detach(), batch_size=bs)
@@ -237,7 +249,7 @@ class LatentFlowModule(L.LightningModule):
     def configure_optimizers(self):
         if self.optimizer_factory is None:
             raise ValueError("LatentFlowModule needs an optimizer factory (e.g. partial(torch.optim.AdamW, lr=1e-4))")
-        opt = self.optimizer_factory(params=self.parameters())
+        opt = self.optimizer_factory(params=[p for p in self.parameters() if p.requires_grad])
         if self.scheduler_factory is None:
             return opt
         return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer=opt),

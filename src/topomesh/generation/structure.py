@@ -5,6 +5,11 @@ downsamplings) is a dense binary volume. ``StructureFlow`` is a DiT over its p³
 predicts the rectified-flow velocity of the volume encoded as ±1 (``occupancy_signal``); a sample is
 thresholded at 0 into a sparse voxel set (``signal_to_coords``). TRELLIS first compresses the
 occupancy with a VAE; at these resolutions the volume itself is small enough to model directly.
+
+The data are thin shells (the latent voxels hold the surface), and a patch transformer alone leaves
+gaps in their walls where patches meet: at 16³ only about 1 sample in 5 was a closed shell, against
+every data item. ``conv_blocks`` adds residual 3³ convolutions at the full grid resolution that
+correct the transformer's velocity from the signal's neighbourhood (``ConvRefine``).
 """
 
 from __future__ import annotations
@@ -59,6 +64,45 @@ def patch_centres(n: int, device) -> torch.Tensor:
     return torch.stack(torch.meshgrid(r, r, r, indexing="ij"), dim=-1).reshape(-1, 3)
 
 
+class _ConvBlock(nn.Module):
+    """h + conv(silu(conv(silu(film(norm(h)))))), FiLM-modulated by the condition (B, cond_channels)."""
+
+    def __init__(self, channels: int, cond_channels: int):
+        super().__init__()
+        groups = 8 if channels % 8 == 0 else 1
+        self.norm1, self.norm2 = nn.GroupNorm(groups, channels), nn.GroupNorm(groups, channels)
+        self.conv1 = nn.Conv3d(channels, channels, 3, padding=1)
+        self.conv2 = nn.Conv3d(channels, channels, 3, padding=1)
+        self.film = nn.Sequential(nn.SiLU(), nn.Linear(cond_channels, 2 * channels))
+
+    def forward(self, h: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        scale, shift = self.film(cond)[:, :, None, None, None].chunk(2, dim=1)
+        y = self.conv1(torch.nn.functional.silu(self.norm1(h) * (1 + scale) + shift))
+        return h + self.conv2(torch.nn.functional.silu(self.norm2(y)))
+
+
+class ConvRefine(nn.Module):
+    """Velocity correction at full resolution: (signal x, velocity v), both (B, 1, R, R, R), and the
+    condition (B, cond_channels) -> v + a residual 3³ convolution net's output. The last convolution
+    starts at zero, so a flow with a new refinement starts as the transformer alone (and loads a
+    file trained without it unchanged)."""
+
+    def __init__(self, cond_channels: int, channels: int = 32, blocks: int = 2):
+        super().__init__()
+        self.inp = nn.Conv3d(2, channels, 3, padding=1)
+        self.blocks = nn.ModuleList(_ConvBlock(channels, cond_channels) for _ in range(blocks))
+        self.norm = nn.GroupNorm(8 if channels % 8 == 0 else 1, channels)
+        self.out = nn.Conv3d(channels, 1, 3, padding=1)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, x: torch.Tensor, v: torch.Tensor, cond: torch.Tensor) -> torch.Tensor:
+        h = self.inp(torch.cat((x, v), dim=1))
+        for blk in self.blocks:
+            h = blk(h, cond)
+        return v + self.out(torch.nn.functional.silu(self.norm(h)))
+
+
 class StructureFlow(nn.Module):
     """Velocity of the occupancy signal: DiT over p³ patches with full attention.
 
@@ -69,16 +113,22 @@ class StructureFlow(nn.Module):
         num_classes: class labels (label ``num_classes`` = unconditional).
         channels, depth, num_heads, mlp_ratio: the transformer.  patch_size: p.
         pos_freqs: Fourier octaves of the positions.
+        conv_blocks, conv_channels: the full-resolution refinement (``ConvRefine``; 0 blocks: none).
     """
 
     def __init__(self, num_classes: int, channels: int = 128, depth: int = 4, num_heads: int = 4,
-                 patch_size: int = 2, mlp_ratio: float = 4.0, pos_freqs: int = 6):
+                 patch_size: int = 2, mlp_ratio: float = 4.0, pos_freqs: int = 6, conv_blocks: int = 0,
+                 conv_channels: int = 32):
         super().__init__()
         if patch_size < 1:
             raise ValueError(f"patch_size must be >= 1, got {patch_size}")
+        if conv_blocks < 0 or conv_channels < 1:
+            raise ValueError(f"conv_blocks must be >= 0 and conv_channels >= 1, got {conv_blocks}, {conv_channels}")
         self._spec = {"num_classes": int(num_classes), "channels": int(channels), "depth": int(depth),
                       "num_heads": int(num_heads), "patch_size": int(patch_size), "mlp_ratio": float(mlp_ratio),
                       "pos_freqs": int(pos_freqs)}
+        if conv_blocks:  # files written before the refinement existed keep their spec
+            self._spec.update(conv_blocks=int(conv_blocks), conv_channels=int(conv_channels))
         self.patch_size = patch_size
         tokens_in = patch_size ** 3
         self.embed = nn.Linear(tokens_in, channels)
@@ -88,6 +138,7 @@ class StructureFlow(nn.Module):
         self.attn = nn.ModuleList(SelfAttention(channels, num_heads) for _ in range(depth))
         self.blocks = nn.ModuleList(AdaLNBlock(channels, channels, mlp_ratio) for _ in range(depth))
         self.final = FinalLayer(channels, channels, tokens_in)
+        self.refine = ConvRefine(channels, conv_channels, conv_blocks) if conv_blocks else None
 
     def spec(self) -> dict:
         """The constructor arguments (plain values): ``StructureFlow(**spec)`` rebuilds the network."""
@@ -112,4 +163,5 @@ class StructureFlow(nn.Module):
         c = self.cond(t, labels)
         for attn, blk in zip(self.attn, self.blocks, strict=True):
             h = blk(h, c, attn)
-        return unpatchify(self.final(h, c), 1, p, n)
+        v = unpatchify(self.final(h, c), 1, p, n)
+        return v if self.refine is None else self.refine(x, v, c)
