@@ -113,3 +113,27 @@ def test_evaluate_sets_counts_empty_samples_and_uses_the_rest():
     assert m["mmd"] < 0.05 and 0.0 <= m["1nna"] <= 1.0  # the same shape, other samples
     none = evaluate_sets([(torch.zeros(0, 3), torch.zeros(0, 3, dtype=torch.long))], refs)
     assert none["watertight"] == 0.0 and math.isnan(none["1nna"])
+
+
+def _box_shell(lo: int, hi: int) -> torch.Tensor:
+    """Voxels of the one-voxel-thick surface of the cube [lo, hi]³."""
+    r = torch.arange(lo, hi + 1)
+    g = torch.stack(torch.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    return g[((g == lo) | (g == hi)).any(1)]
+
+
+def test_structure_stats_count_components_and_closed_shells():
+    from topomesh.generation.metrics import structure_stats
+
+    shell = _box_shell(2, 6)
+    assert structure_stats(shell, 10) == {"components": 1.0, "closed": 1.0}
+    # a one-voxel hole opens the cavity to the outside
+    holed = shell[~((shell[:, 0] == 4) & (shell[:, 1] == 4) & (shell[:, 2] == 2))]
+    assert structure_stats(holed, 10) == {"components": 1.0, "closed": 0.0}
+    stray = torch.cat((shell, torch.tensor([[9, 9, 9], [0, 0, 9]])))
+    assert structure_stats(stray, 10) == {"components": 3.0, "closed": 1.0}
+    # a cavity against the grid's border is still inside the shell
+    assert structure_stats(_box_shell(0, 9), 10)["closed"] == 1.0
+    assert structure_stats(torch.zeros(0, 3, dtype=torch.long), 10) == {"components": 0.0, "closed": 0.0}
+    with pytest.raises(ValueError, match=r"in \[0, 10\)"):
+        structure_stats(torch.tensor([[10, 0, 0]]), 10)

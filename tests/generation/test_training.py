@@ -47,6 +47,9 @@ def test_the_smoke_experiment_trains_and_tests(smoke_run):
     saved = json.loads((run / "test" / "generation" / "metrics.json").read_text())
     assert saved["mean"]["1nna"] == pytest.approx(metrics["test/1nna"])
     assert set(saved["stage2"]) == {"box", "tube"} and saved["stage2"]["box"]["watertight"] == 1.0
+    # the latent voxel sets' structure: the training shapes' are one closed shell each
+    assert saved["baseline"]["box"]["components"] == 1.0 and saved["baseline"]["box"]["closed"] == 1.0
+    assert 0.0 <= saved["mean"]["closed"] <= 1.0 and "| components | closed |" in report
 
 
 def test_the_run_exports_the_generator_it_trained(smoke_run, tmp_path):

@@ -29,13 +29,13 @@ import torch
 
 from topomesh.generation.decode import GeneratedMesh, decode_latents
 from topomesh.generation.generator import GeneratedLatent, LatentGenerator
-from topomesh.generation.metrics import evaluate_sets
+from topomesh.generation.metrics import evaluate_sets, structure_stats
 from topomesh.lit.artifacts import save_obj
 from topomesh.models.autoencoder import MeshAutoencoder
 from topomesh.utils.files import atomic_write
 
-REPORTED = ("1nna", "cov", "mmd", "watertight", "sharp_frac", "sharp_frac_ref", "num_samples", "num_empty",
-            "num_refs")
+REPORTED = ("1nna", "cov", "mmd", "watertight", "sharp_frac", "sharp_frac_ref", "components", "closed",
+            "num_samples", "num_empty", "num_refs")
 
 
 @dataclass
@@ -78,6 +78,12 @@ def render_grid(meshes: Sequence[tuple[torch.Tensor, torch.Tensor]], cols: int =
     return out
 
 
+def _structure_means(latents: Sequence[GeneratedLatent]) -> dict[str, float]:
+    """Mean ``structure_stats`` of latents: components per voxel set, fraction of closed shells."""
+    rows = [structure_stats(z.coords, z.latent_res) for z in latents]
+    return {k: float(np.mean([r[k] for r in rows])) if rows else float("nan") for k in ("components", "closed")}
+
+
 def _mean(rows: Sequence[dict], key: str) -> float:
     vals = [r[key] for r in rows if key in r and not math.isnan(r[key])]
     return float(np.mean(vals)) if vals else float("nan")
@@ -114,15 +120,18 @@ def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, referen
         t2 = time.perf_counter()
         clouds = [r.points for r in refs]
         sharp = [r.sharp_frac for r in refs]
-        per_class[name] = evaluate_sets([(m.verts, m.faces) for m in meshes], clouds, sharp, points, seed)
+        per_class[name] = {**evaluate_sets([(m.verts, m.faces) for m in meshes], clouds, sharp, points, seed),
+                           **_structure_means(lat)}
         if baseline and baseline.get(name):
             recon = decode_latents(vae, list(baseline[name]), batch_size=decode_batch_size)
-            base[name] = evaluate_sets([(m.verts, m.faces) for m in recon], clouds, sharp, points, seed)
+            base[name] = {**evaluate_sets([(m.verts, m.faces) for m in recon], clouds, sharp, points, seed),
+                          **_structure_means(baseline[name])}
         if structures and structures.get(name):
             on = generator.sample_on([s.coords for s in structures[name]], name, steps=steps, cfg=cfg,
                                      shift=shift, seed=seed + 7919 * k, batch_size=sample_batch_size)
             fixed = decode_latents(vae, on, batch_size=decode_batch_size)
-            stage2[name] = evaluate_sets([(m.verts, m.faces) for m in fixed], clouds, sharp, points, seed)
+            stage2[name] = {**evaluate_sets([(m.verts, m.faces) for m in fixed], clouds, sharp, points, seed),
+                            **_structure_means(on)}
         t3 = time.perf_counter()
         timing["sample"] += t1 - t0
         timing["decode"] += t2 - t1
@@ -164,8 +173,9 @@ def report_markdown(result: dict) -> str:
              f"Euler steps {s['steps']}, cfg {s['cfg']}, seed {s['seed']}, {s['points']} points per shape. "
              "1-NNA (Chamfer; 0.5 ideal, 1.0 failure), COV (higher better), MMD (Chamfer, squared distances "
              "in the [-1, 1] frame, lower better), watertight fraction, sharp-edge fraction of samples vs "
-             "references (edges >= 30 degrees).", ""]
-    cols = ("1nna", "cov", "mmd", "watertight", "sharp_frac", "sharp_frac_ref", "num_samples", "num_empty", "num_refs")
+             "references (edges >= 30 degrees), and of the latent voxel sets: 6-connected components per set "
+             "and the fraction that are closed shells (the data's: see the baseline).", ""]
+    cols = REPORTED
 
     def table(rows: Mapping[str, dict], mean: dict) -> list[str]:
         t = ["| class | " + " | ".join(cols) + " |", "|---|" + "---|" * len(cols)]

@@ -27,6 +27,11 @@ faces; an empty mesh is not), and the sharp-edge fraction (interior edges whose 
 at least ``DEFAULT_SHARP_ANGLE`` degrees, ``metrics.fidelity.sharp_fraction``), to compare against
 the references'.
 
+Structure properties (``structure_stats``, of a latent voxel set): its number of 6-connected components
+and whether it is a closed shell (encloses a cavity, empty voxels not 6-connected to the grid's
+outside). A shape's latent voxels hold its surface, so the data's sets are one closed shell per
+solid; gaps in a sampled shell are surface the decoder cannot produce.
+
 Empty samples (no surface) cannot be compared as point clouds: the distribution metrics use the
 non-empty ones, and ``evaluate_sets`` reports how many were empty.
 """
@@ -137,6 +142,23 @@ def distribution_metrics(samples: Sequence[torch.Tensor], refs: Sequence[torch.T
     d_sr = pairwise_chamfer(samples, refs)
     d_ss, d_rr = pairwise_chamfer(samples), pairwise_chamfer(refs)
     return {"cov": coverage(d_sr), "mmd": minimum_matching_distance(d_sr), "1nna": one_nna(d_sr, d_ss, d_rr)}
+
+
+def structure_stats(coords: torch.Tensor, res: int) -> dict[str, float]:
+    """Of a voxel set (N, 3) int in [0, res): {"components": 6-connected components, "closed": 1.0 if
+    it encloses a cavity (empty voxels that no 6-connected path of empty voxels joins to the grid's
+    outside), else 0.0}. An empty set has 0 components and is not closed."""
+    from scipy import ndimage
+
+    c = coords.detach().long().cpu().numpy()
+    if c.ndim != 2 or c.shape[1] != 3 or (c.size and (c.min() < 0 or c.max() >= res)):
+        raise ValueError(f"expected (N, 3) voxels in [0, {res}), got shape {tuple(coords.shape)}")
+    grid = np.zeros((res, res, res), bool)
+    grid[c[:, 0], c[:, 1], c[:, 2]] = True
+    six = ndimage.generate_binary_structure(3, 1)
+    _, components = ndimage.label(grid, six)
+    cavity = ndimage.binary_fill_holes(grid, six).sum() > grid.sum()
+    return {"components": float(components), "closed": float(cavity)}
 
 
 def is_watertight(faces: torch.Tensor) -> bool:
