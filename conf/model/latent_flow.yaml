@@ -16,6 +16,7 @@ structure_weight: 1.0
 latent_weight: 1.0
 trained_stages: [structure, latent]  # a stage left out is frozen (e.g. a new structure stage beside a trained DiT)
 threshold: 0.0          # of the sampled occupancy signal (-1 empty, +1 occupied)
+min_component: 0        # sampled structures drop 26-connected components smaller than this (0: none)
 # test: sampling and evaluation (per class against the test split; generation.evaluate)
 sample_steps: 25
 sample_cfg: 3.0

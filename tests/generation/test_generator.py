@@ -253,3 +253,48 @@ def test_a_stage_left_out_has_no_loss_and_no_gradient():
     assert torch.equal(both["latent"], one["latent"])  # a stage's noise does not depend on the other's
     with pytest.raises(ValueError, match="unknown generator stages"):
         gen.losses(coords, feats, labels, 8, stages=["dit"])
+
+
+def _component_sizes(coords: torch.Tensor, res: int):
+    """(labels (R, R, R), sizes indexed by label) of a voxel set's 26-connected components (scipy)."""
+    import numpy as np
+    from scipy import ndimage
+
+    g = np.zeros((res,) * 3, bool)
+    g[tuple(coords.T.numpy())] = True
+    lab, _ = ndimage.label(g, ndimage.generate_binary_structure(3, 3))
+    return lab, np.bincount(lab.ravel())
+
+
+def test_drop_small_components_agrees_with_scipy_labelling():
+    from topomesh.generation.structure import drop_small_components
+
+    g = torch.Generator().manual_seed(0)
+    coords = torch.nonzero(torch.rand(3, 10, 10, 10, generator=g) < 0.12)  # many components, per item
+    for k in (2, 3, 5):
+        kept = drop_small_components(coords, 10, k)
+        want = []
+        for b in range(3):
+            item = coords[coords[:, 0] == b]
+            lab, sizes = _component_sizes(item[:, 1:], 10)
+            want.append(item[torch.from_numpy(sizes[lab[tuple(item[:, 1:].T.numpy())]] >= k)])
+        assert 0 < kept.shape[0] < coords.shape[0]
+        assert torch.equal(kept, torch.cat(want)), k  # the same voxels, in the input's order
+    assert torch.equal(drop_small_components(coords, 10, 0), coords)
+
+
+def test_min_component_removes_stray_voxels_from_samples():
+    gen = tiny()
+    randomise(gen.structure)
+    gen.threshold = 3.0  # a sparse set of the random field: a large component and single voxels
+    raw = gen.sample(4, "shell", steps=3, seed=1)
+    gen.min_component = 4
+    clean = gen.sample(4, "shell", steps=3, seed=1)
+    assert any(_component_sizes(z.coords, 8)[1][1:].min() < 4 for z in raw)  # the random field has specks
+    for a, b in zip(raw, clean, strict=True):
+        assert not b.num_voxels or _component_sizes(b.coords, 8)[1][1:].min() >= 4
+        assert set(map(tuple, b.coords.tolist())) <= set(map(tuple, a.coords.tolist()))
+    assert any(z.num_voxels for z in clean)
+    assert build_generator(gen.spec()).min_component == 4
+    with pytest.raises(ValueError, match="min_component must be >= 0"):
+        LatentGenerator(gen.structure, gen.dit, CLASSES, [0.0] * 4, [1.0] * 4, 8, 32, min_component=-1)

@@ -21,7 +21,13 @@ from torch import nn
 
 from topomesh.generation import flow
 from topomesh.generation.sparse_dit import SparseLatentDiT
-from topomesh.generation.structure import StructureFlow, occupancy_grid, occupancy_signal, signal_to_coords
+from topomesh.generation.structure import (
+    StructureFlow,
+    drop_small_components,
+    occupancy_grid,
+    occupancy_signal,
+    signal_to_coords,
+)
 from topomesh.models.sparse.tensor import SparseVoxelTensor
 
 # the two stages, by the names their losses are logged under; the networks are ``structure`` and ``dit``
@@ -56,12 +62,16 @@ class LatentGenerator(nn.Module):
         latent_mean, latent_std: (C,) per-channel statistics of the training latents.
         latent_res: the latent grid resolution sampled by default.  res: the VAE grid resolution of it.
         threshold: of the sampled occupancy signal (0: the midpoint of -1 / +1).
+        min_component: sampled structures lose their 26-connected components of fewer voxels than this
+            (stray voxels the decoder would turn into floating specks; 0: keep everything).
     """
 
     def __init__(self, structure: StructureFlow, dit: SparseLatentDiT, classes: Sequence[str],
                  latent_mean: Sequence[float], latent_std: Sequence[float], latent_res: int, res: int,
-                 threshold: float = 0.0):
+                 threshold: float = 0.0, min_component: int = 0):
         super().__init__()
+        if min_component < 0:
+            raise ValueError(f"min_component must be >= 0, got {min_component}")
         classes = [str(c) for c in classes]
         if len(set(classes)) != len(classes):
             raise ValueError(f"class names must be unique, got {classes}")
@@ -76,6 +86,7 @@ class LatentGenerator(nn.Module):
         structure.check_res(latent_res)
         self.structure, self.dit, self.classes = structure, dit, classes
         self.latent_res, self.res, self.threshold = int(latent_res), int(res), float(threshold)
+        self.min_component = int(min_component)
         self.register_buffer("latent_mean", mean)
         self.register_buffer("latent_std", std)
 
@@ -187,7 +198,7 @@ class LatentGenerator(nn.Module):
         self.structure.check_res(r)
         noise = _item_noise([(1, 1, r, r, r)] * labels.shape[0], generators, labels.device)
         x = flow.euler_sample(self._structure_velocity(labels, cfg), noise, steps, shift)
-        return signal_to_coords(x, self.threshold)
+        return drop_small_components(signal_to_coords(x, self.threshold), r, self.min_component)
 
     @torch.no_grad()
     def sample_features(self, coords: torch.Tensor, labels: torch.Tensor, latent_res: int | None = None,
@@ -281,7 +292,8 @@ class LatentGenerator(nn.Module):
         return {"structure": self.structure.spec(), "dit": self.dit.spec(), "classes": list(self.classes),
                 "latent_mean": [float(v) for v in self.latent_mean.cpu()],
                 "latent_std": [float(v) for v in self.latent_std.cpu()],
-                "latent_res": self.latent_res, "res": self.res, "threshold": self.threshold}
+                "latent_res": self.latent_res, "res": self.res, "threshold": self.threshold,
+                **({"min_component": self.min_component} if self.min_component else {})}
 
 
 def _item_noise(shapes: Sequence[tuple[int, ...]], generators: Sequence[torch.Generator] | None,
@@ -302,4 +314,4 @@ def build_generator(spec: dict) -> LatentGenerator:
         raise ValueError(f"generator config lacks {missing}")
     return LatentGenerator(StructureFlow(**spec["structure"]), SparseLatentDiT(**spec["dit"]), spec["classes"],
                            spec["latent_mean"], spec["latent_std"], spec["latent_res"], spec["res"],
-                           spec.get("threshold", 0.0))
+                           spec.get("threshold", 0.0), spec.get("min_component", 0))

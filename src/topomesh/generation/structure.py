@@ -43,6 +43,28 @@ def signal_to_coords(x: torch.Tensor, threshold: float = 0.0) -> torch.Tensor:
     return torch.nonzero(x[:, 0] > threshold)
 
 
+def drop_small_components(coords: torch.Tensor, res: int, min_size: int) -> torch.Tensor:
+    """The rows of ``coords`` (N, 4) = (batch, x, y, z) whose 26-connected component within their item
+    has at least ``min_size`` voxels (order kept). Components are found by propagating the largest voxel
+    id through each 3³ neighbourhood until nothing changes: pure tensor code on the input's device."""
+    if min_size <= 1 or coords.shape[0] == 0:
+        return coords
+    n = coords.shape[0]
+    dtype = torch.float32 if n < 2 ** 24 else torch.float64  # voxel ids must stay exact
+    b, x, y, z = coords.long().unbind(dim=1)
+    occ = occupancy_grid(coords, int(b.max()) + 1, res)
+    lab = torch.zeros(occ.shape, dtype=dtype, device=coords.device)
+    lab[b, 0, x, y, z] = torch.arange(1, n + 1, dtype=dtype, device=coords.device)
+    occ = occ.to(dtype)
+    for _ in range(n):  # a component's id crosses it in at most its voxel count of steps
+        grown = torch.nn.functional.max_pool3d(lab, 3, stride=1, padding=1) * occ
+        if torch.equal(grown, lab):
+            break
+        lab = grown
+    _, inverse, counts = torch.unique(lab[b, 0, x, y, z], return_inverse=True, return_counts=True)
+    return coords[counts[inverse] >= min_size]
+
+
 def patchify(x: torch.Tensor, p: int) -> torch.Tensor:
     """(B, C, R, R, R) -> (B, (R/p)³, C p³) tokens in (i, j, k) patch order."""
     b, c, r = x.shape[0], x.shape[1], x.shape[2]
