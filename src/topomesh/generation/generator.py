@@ -240,7 +240,7 @@ class LatentGenerator(nn.Module):
         try:
             for start in range(0, num, batch_size):
                 b = min(batch_size, num - start)
-                gens = [torch.Generator().manual_seed(int(seed) * 1_000_003 + start + k) for k in range(b)]
+                gens = _item_generators(seed, start, b)
                 labels = torch.full((b,), label, dtype=torch.long, device=dev)
                 coords = self.sample_structure(labels, r, structure_steps or steps, cfg, shift, gens)
                 feats = self.sample_features(coords, labels, r, steps, cfg, shift, gens)
@@ -275,7 +275,7 @@ class LatentGenerator(nn.Module):
             for start in range(0, len(structures), batch_size):
                 part = [torch.unique(c.long(), dim=0) for c in structures[start:start + batch_size]]
                 b = len(part)
-                gens = [torch.Generator().manual_seed(int(seed) * 1_000_003 + start + k) for k in range(b)]
+                gens = _item_generators(seed, start, b)
                 coords = torch.cat([torch.cat([torch.full((c.shape[0], 1), k), c], 1) for k, c in enumerate(part)])
                 labels = torch.full((b,), label, dtype=torch.long, device=dev)
                 feats = self.sample_features(coords.to(dev), labels, r, steps, cfg, shift, gens)
@@ -294,6 +294,11 @@ class LatentGenerator(nn.Module):
                 "latent_std": [float(v) for v in self.latent_std.cpu()],
                 "latent_res": self.latent_res, "res": self.res, "threshold": self.threshold,
                 **({"min_component": self.min_component} if self.min_component else {})}
+
+
+def _item_generators(seed: int, start: int, count: int) -> list[torch.Generator]:
+    """The CPU generators of items start .. start + count - 1 of a seeded sampling run."""
+    return [torch.Generator().manual_seed(int(seed) * 1_000_003 + start + k) for k in range(count)]
 
 
 def _item_noise(shapes: Sequence[tuple[int, ...]], generators: Sequence[torch.Generator] | None,
