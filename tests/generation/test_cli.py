@@ -14,7 +14,7 @@ from topomesh.generation.generator import LatentGenerator
 from topomesh.generation.latent_cache import vae_digest
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import StructureFlow
-from topomesh.generation.weights import DEFAULT_GENERATOR, save_generator
+from topomesh.generation.weights import DEFAULT_GENERATOR, SHIPPED_GENERATORS, save_generator
 from topomesh.pretrained import DEFAULT_WEIGHTS, load_autoencoder, save_weights
 
 
@@ -46,6 +46,7 @@ def one_error_line(capsys) -> str:
     (["--threads", "0"], "--threads must be >= 1"),
     (["--device", "tpu"], "unknown device 'tpu': use cpu, cuda or cuda:N"),
     (["--device", "meta"], "device must be cpu or cuda"),
+    (["--res", "32"], "--res 32, but"),  # the file decodes at 16^3: --res is checked against it
 ])
 def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys, weights, args, message):
     assert main([str(tmp_path / "out"), "--weights", str(weights), *args]) == 2
@@ -109,6 +110,15 @@ def test_a_run_writes_watertight_meshes_a_grid_and_a_summary(tmp_path, capsys, w
 def test_list_classes(capsys, weights):
     assert main(["--weights", str(weights), "--list-classes"]) == 0
     assert capsys.readouterr().out.split() == ["box", "tube"]
+
+
+def test_res_picks_a_shipped_generator_and_an_unshipped_res_exits_2(tmp_path, capsys):
+    assert main([str(tmp_path / "out"), "--res", "48"]) == 2
+    assert "--res: no generator is shipped for res 48; shipped: [32, 64]" in one_error_line(capsys)
+    assert not (tmp_path / "out").exists()
+    for res in SHIPPED_GENERATORS:
+        assert main(["--res", str(res), "--list-classes"]) == 0, capsys.readouterr().err
+        assert "box" in capsys.readouterr().out.split()
 
 
 def test_the_shipped_generator_runs_by_default(tmp_path, capsys):

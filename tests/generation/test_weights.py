@@ -1,5 +1,5 @@
 """The generator weights file: round trips (fp32 exact, fp16 close), refusal of corrupt, foreign and
-unsafe files, the VAE check; the shipped generator loads and samples watertight shapes on the CPU."""
+unsafe files, the VAE check; each shipped generator (32³ and 64³) loads and samples watertight shapes on the CPU."""
 
 from __future__ import annotations
 
@@ -17,7 +17,8 @@ from topomesh.generation.latent_cache import latent_space_mismatch, vae_digest, 
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import StructureFlow
 from topomesh.generation.weights import (
-    DEFAULT_GENERATOR,
+    SHIPPED_CARDS,
+    SHIPPED_GENERATORS,
     check_vae,
     load_generator,
     read_generator,
@@ -116,24 +117,26 @@ def test_a_generator_file_without_latent_sha256_accepts_only_the_exact_vae(tmp_p
         check_vae(info, _nudged(vae, "decoder"), "finetuned.pt")
 
 
-@pytest.fixture(scope="module")
-def shipped():
-    if not DEFAULT_GENERATOR.is_file():
-        pytest.fail(f"the shipped generator {DEFAULT_GENERATOR} is missing")
-    gen, info = load_generator()
+@pytest.fixture(scope="module", params=sorted(SHIPPED_GENERATORS))
+def shipped(request):
+    path = SHIPPED_GENERATORS[request.param]
+    if not path.is_file():
+        pytest.fail(f"the shipped generator {path} is missing")
+    gen, info = load_generator(path)
     vae, _ = load_autoencoder()
     bad = latent_space_mismatch(info.config["vae"], vae)
     if bad:
-        pytest.fail(f"the shipped generator was trained on the latents of VAE {info.vae_sha256[:12]}, the shipped "
-                    f"VAE has {bad}: retrain it (python train.py experiment=generator_procedural, then "
-                    f"python -m topomesh.cli.export_generator <run> {DEFAULT_GENERATOR})")
+        pytest.fail(f"the shipped generator {path.name} was trained on the latents of VAE {info.vae_sha256[:12]}, "
+                    f"the shipped VAE has {bad}: retrain it (docs/results.md says how), then "
+                    f"python -m topomesh.cli.export_generator <run> {path})")
     return gen, info, vae
 
 
-def test_the_shipped_generator_samples_watertight_shapes_on_the_cpu(shipped):
+def test_the_shipped_generators_sample_watertight_shapes_on_the_cpu(shipped):
     gen, info, vae = shipped
-    assert DEFAULT_GENERATOR.stat().st_size <= 20_000_000
-    assert (DEFAULT_GENERATOR.parent / "MODEL_CARD.md").is_file()
+    assert SHIPPED_GENERATORS[info.res] == info.path  # each file decodes at the resolution it is shipped for
+    assert sum(p.stat().st_size for p in SHIPPED_GENERATORS.values()) <= 20_000_000
+    assert SHIPPED_CARDS[info.res].is_file()
     assert info.classes and next(gen.parameters()).device.type == "cpu"
     latents = gen.sample(2, info.classes[0], steps=10, cfg=3.0, seed=0)
     assert all(0 < z.num_voxels and int(z.coords.max()) < info.latent_res for z in latents)

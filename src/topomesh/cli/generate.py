@@ -2,8 +2,9 @@
 
     topomesh-generate out/ --class box --num 8 --steps 25 --cfg 3.0 --seed 0
 
-Samples ``--num`` latents of ``--class`` (unconditional without it) with the shipped generator
-(``topomesh/generation/weights/generator.pt``) unless ``--weights`` names another, decodes them with
+Samples ``--num`` latents of ``--class`` (unconditional without it) with the shipped generator of
+``--res`` (32, the default: ``topomesh/generation/weights/generator.pt``; 64: ``generator64.pt``, closer
+to the data, and slower) unless ``--weights`` names another, decodes them with
 the Topo-VAE whose latents it learnt (the shipped one unless ``--vae``; another VAE is refused) into
 watertight meshes, and writes ``OUT_DIR/<class>_<k>.obj`` (in [-1, 1]³), a grid of renders
 ``OUT_DIR/grid.png`` and ``OUT_DIR/samples.json`` (per mesh: voxels, faces, watertight; timings).
@@ -32,7 +33,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--cfg", type=float, default=3.0, help="classifier-free guidance scale (default 3.0; 1: none)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
-    ap.add_argument("--weights", default=None, help="generator weights file (default: the shipped one)")
+    ap.add_argument("--res", type=int, default=None,
+                    help="resolution of the shipped generator to use: 32 (default) or 64; with --weights, "
+                         "checked against the file's")
+    ap.add_argument("--weights", default=None, help="generator weights file (default: the shipped one of --res)")
     ap.add_argument("--vae", default=None, help="Topo-VAE weights file (default: the shipped one)")
     ap.add_argument("--batch-size", type=int, default=64, help="shapes sampled and decoded per batch (default 64)")
     ap.add_argument("--threads", type=int, default=None,
@@ -77,7 +81,7 @@ def main(argv=None) -> int:
     from topomesh.generation.evaluate import render_grid
     from topomesh.generation.generator import UnknownClassError
     from topomesh.generation.metrics import is_watertight
-    from topomesh.generation.weights import check_vae, load_generator
+    from topomesh.generation.weights import check_vae, load_generator, shipped_generator
     from topomesh.lit.artifacts import save_obj
     from topomesh.pretrained.weights import WeightsError, load_autoencoder, resolve_device
     from topomesh.render import png_bytes
@@ -90,9 +94,15 @@ def main(argv=None) -> int:
     except ValueError as exc:
         return _fail(str(exc))
     try:
-        gen, info = load_generator(args.weights, dev)
+        weights = args.weights if args.weights is not None or args.res is None else shipped_generator(args.res)
+    except ValueError as exc:
+        return _fail(f"--res: {exc}")
+    try:
+        gen, info = load_generator(weights, dev)
     except WeightsError as exc:
         return _fail(f"bad generator weights: {exc}")
+    if args.res is not None and info.res != args.res:
+        return _fail(f"--res {args.res}, but {info.path} decodes at res {info.res}")
     if args.list_classes:
         print("\n".join(info.classes))
         return 0

@@ -31,11 +31,18 @@ from topomesh.generation.metrics import (
 )
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import StructureFlow
-from topomesh.generation.weights import DEFAULT_GENERATOR, GeneratorInfo, load_generator, save_generator
+from topomesh.generation.weights import (
+    DEFAULT_GENERATOR,
+    SHIPPED_GENERATORS,
+    GeneratorInfo,
+    load_generator,
+    save_generator,
+    shipped_generator,
+)
 
 __all__ = [
-    "DEFAULT_GENERATOR", "GeneratedLatent", "GeneratedMesh", "GeneratorInfo", "LatentGenerator", "SparseLatentDiT",
-    "StructureFlow", "UnknownClassError", "build_generator", "chamfer_distance", "coverage", "decode_latents",
-    "distribution_metrics", "evaluate_sets", "load_generator", "minimum_matching_distance", "one_nna",
-    "pairwise_chamfer", "save_generator",
+    "DEFAULT_GENERATOR", "SHIPPED_GENERATORS", "GeneratedLatent", "GeneratedMesh", "GeneratorInfo", "LatentGenerator",
+    "SparseLatentDiT", "StructureFlow", "UnknownClassError", "build_generator", "chamfer_distance", "coverage",
+    "decode_latents", "distribution_metrics", "evaluate_sets", "load_generator", "minimum_matching_distance",
+    "one_nna", "pairwise_chamfer", "save_generator", "shipped_generator",
 ]

@@ -40,7 +40,12 @@ from topomesh.utils.files import atomic_write
 
 FORMAT = "topomesh.generation.weights"
 FORMAT_VERSION = 1
-DEFAULT_GENERATOR = Path(__file__).resolve().parent / "weights" / "generator.pt"
+WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
+# The shipped generators by the resolution they decode at: 32^3 is the default (the fastest on a CPU),
+# 64^3 the issue's target resolution (closer to the held-out shapes). Each has its model card beside it.
+SHIPPED_GENERATORS = {32: WEIGHTS_DIR / "generator.pt", 64: WEIGHTS_DIR / "generator64.pt"}
+SHIPPED_CARDS = {32: WEIGHTS_DIR / "MODEL_CARD.md", 64: WEIGHTS_DIR / "MODEL_CARD64.md"}
+DEFAULT_GENERATOR = SHIPPED_GENERATORS[32]
 CKPT_PREFIX = "generator."  # LatentFlowModule keeps the LatentGenerator as ``self.generator``
 CKPT_KEY = "topomesh_generator"  # the checkpoint entry with the generator's spec and VAE (on_save_checkpoint)
 
@@ -148,6 +153,13 @@ def generator_from_state(spec: dict, state: Mapping, where) -> LatentGenerator:
         first = " ".join(s.strip() for s in str(exc).splitlines()[:3])
         raise WeightsError(f"{where}: the weights do not fit the generator of the config: {first}") from exc
     return gen
+
+
+def shipped_generator(res: int) -> Path:
+    """The shipped generator that decodes at ``res``³; ValueError naming the shipped resolutions otherwise."""
+    if res not in SHIPPED_GENERATORS:
+        raise ValueError(f"no generator is shipped for res {res}; shipped: {sorted(SHIPPED_GENERATORS)}")
+    return SHIPPED_GENERATORS[res]
 
 
 def load_generator(path=None, device="cpu") -> tuple[LatentGenerator, GeneratorInfo]:
