@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# Second call of a GPU session (after the first copied .gpu-a/ to /root/gpu and the baseline checkout
-# to /root/base; carry .gpu-b, .gpu-meshes and .gpu-pb here: the working tree and .gpu-a leave no room
-# for .gpu-pb in the first call's 64 MiB): installs warp and the pybullet objects (in /root/pb),
+# Second call of a GPU session (after the first copied .gpu-a/ to /root/gpu; carry .gpu-b, .gpu-meshes
+# (the three sharp CAD meshes), .gpu-pb and .gpu-snap (the baseline checkout) here: the working tree and
+# .gpu-a leave no room for more in the first call's 64 MiB): installs warp, the baseline checkout (in
+# /root/base) and the pybullet objects (in /root/pb),
 # then the open issues' GPU measurements by priority, each only if its time cap still fits BUDGET
 # seconds: training-step throughput (16), generation timing (19), 128^3 / 256^3 preparation (16),
 # the 1024^3 remesh table (17). Everything lands in $OUT (job.log says what ran and its exit status).
@@ -13,6 +14,7 @@ log() { echo "[$(el)s] $*" | tee -a $OUT/job.log; }
 fits() { [ $(( $(el) + $1 )) -le $B ]; }
 cat /root/gpu/warp.so.xz.00 .gpu-b/warp.so.xz.01 | xz -d > /root/gpu/warp.so; mkdir -p /root/site; tar -xJf /root/gpu/site.tar.xz -C /root/site; mv /root/gpu/warp.so /root/site/warp/bin/
 cp -r .gpu-meshes/meshes /root/meshes
+[ -d /root/base/src ] || { mkdir -p /root/base && tar -xJf .gpu-snap/base.tar.xz -C /root/base; }
 [ -d /root/pb ] || { mkdir -p /root/pb && tar -xJf .gpu-pb/objs.tar.xz -C /root/pb; }
 export PYTHONPATH=/root/site:$PWD/src TOPOMESH_PYBULLET_OBJECTS=/root/pb TOPOMESH_MESHES=/root/meshes TOPOMESH_CACHE_DIR=/root/cache PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total --format=csv > $OUT/gpu.txt
