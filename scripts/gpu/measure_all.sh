@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Second call of a GPU session (after the first copied .gpu-a/ to /root/gpu; carry .gpu-b, .gpu-meshes
-# (the three sharp CAD meshes), .gpu-pb and .gpu-snap (the baseline checkout) here: the working tree and
-# .gpu-a leave no room for more in the first call's 64 MiB): installs warp, the baseline checkout (in
+# Third call of a GPU session. The working tree and warp's library do not fit one call's 64 MiB, so:
+# call 1 (carry .gpu-a): mkdir -p /root/gpu && cp .gpu-a/* /root/gpu/
+# call 2 (carry .gpu-b): cat /root/gpu/warp.so.xz.00 .gpu-b/warp.so.xz.01 | xz -d > /root/gpu/warp.so
+# call 3 (carry .gpu-c (warp's site-packages), .gpu-meshes (the three sharp CAD meshes), .gpu-pb and
+# .gpu-snap (the baseline checkout)): this script. It installs warp, the baseline checkout (in
 # /root/base) and the pybullet objects (in /root/pb),
 # then the open issues' GPU measurements by priority, each only if its time cap still fits BUDGET
 # seconds: training-step throughput (16), generation timing (19), 128^3 / 256^3 preparation (16),
@@ -12,7 +14,7 @@ B=${BUDGET:-300}
 el() { echo $(( $(date +%s) - T0 )); }
 log() { echo "[$(el)s] $*" | tee -a $OUT/job.log; }
 fits() { [ $(( $(el) + $1 )) -le $B ]; }
-cat /root/gpu/warp.so.xz.00 .gpu-b/warp.so.xz.01 | xz -d > /root/gpu/warp.so; mkdir -p /root/site; tar -xJf /root/gpu/site.tar.xz -C /root/site; mv /root/gpu/warp.so /root/site/warp/bin/
+mkdir -p /root/site; tar -xJf .gpu-c/site.tar.xz -C /root/site; mv /root/gpu/warp.so /root/site/warp/bin/
 cp -r .gpu-meshes/meshes /root/meshes
 [ -d /root/base/src ] || { mkdir -p /root/base && tar -xJf .gpu-snap/base.tar.xz -C /root/base; }
 [ -d /root/pb ] || { mkdir -p /root/pb && tar -xJf .gpu-pb/objs.tar.xz -C /root/pb; }
