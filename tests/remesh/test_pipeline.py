@@ -1,4 +1,5 @@
-"""End-to-end remeshing of synthetic inputs: closedness, topology, the L∞ vs L2 envelope."""
+"""End-to-end remeshing of synthetic inputs: closedness, topology, the L∞ vs L2 envelope; a band too
+large for the free memory is refused with a clear error."""
 
 from __future__ import annotations
 
@@ -7,11 +8,15 @@ import math
 import numpy as np
 import pytest
 import torch
+import trimesh
 
 from tests.helpers import box_mesh, check_closed, num_components
+from topomesh.cli.remesh import main as remesh_main
 from topomesh.geometry.mesh_ops import face_areas
+from topomesh.remesh import pipeline
 from topomesh.remesh.errors import MeshInputError
-from topomesh.remesh.pipeline import Remesher, remesh
+from topomesh.remesh.pipeline import Remesher, RemeshMemoryError, remesh
+from topomesh.utils.memory import available_memory
 
 RES = 32
 
@@ -111,6 +116,34 @@ def test_bad_parameters(kwargs, match):
     v, f = box_mesh()
     with pytest.raises(ValueError, match=match):
         remesh(v, f, **kwargs)
+
+
+def test_a_band_too_large_for_the_free_memory_is_refused_before_the_heavy_stages(monkeypatch, tmp_path, capsys):
+    v, f = box_mesh()
+    monkeypatch.setattr(pipeline, "available_memory", lambda: 1000)  # bytes
+    msg = r"remeshing at res 16 needs about .* GiB of memory \(\d[\d,]* band corners\)"
+    with pytest.raises(RemeshMemoryError, match=msg):
+        remesh(v, f, res=16)
+    monkeypatch.setenv(pipeline.MEMORY_CHECK_ENV, "0")  # the escape hatch
+    assert remesh(v, f, res=16).dmc.num_voxels > 0
+    monkeypatch.delenv(pipeline.MEMORY_CHECK_ENV)
+    mesh_path = tmp_path / "box.obj"
+    trimesh.Trimesh(v, f).export(mesh_path)
+    assert remesh_main([str(mesh_path), str(tmp_path / "out.obj"), "--res", "16"]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "needs about" in err[0] and "GiB is available" in err[0]
+
+
+def test_check_memory_passes_what_fits_and_ignores_cuda():
+    pipeline.check_memory(1000, 16, "cpu", available=1000 * pipeline.PEAK_BYTES_PER_BAND_CORNER)
+    with pytest.raises(RemeshMemoryError):
+        pipeline.check_memory(1001, 16, "cpu", available=1000 * pipeline.PEAK_BYTES_PER_BAND_CORNER)
+    pipeline.check_memory(10**12, 16, "cuda", available=0)  # torch raises its own error there
+
+
+def test_available_memory_is_positive_where_it_can_be_read():
+    avail = available_memory()
+    assert avail is None or avail > 0
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="checks the error without a GPU")

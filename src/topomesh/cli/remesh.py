@@ -2,7 +2,8 @@
 
 OUT ending in a mesh suffix (``topomesh.remesh.io.MESH_SUFFIXES``: .obj .ply .stl .off .glb .gltf)
 gets the mesh (in the input's coordinates, written by trimesh); OUT ending in .dmc gets the DMC
-record encoded by ``topomesh.codec.encode``. Bad input exits with status 2 and one line on stderr.
+record encoded by ``topomesh.codec.encode``. Bad input exits with status 2 and one line on stderr; a
+resolution whose band would not fit in the free memory (CPU) exits with status 1 and one line.
 """
 
 from __future__ import annotations
@@ -55,6 +56,9 @@ def main(argv=None) -> int:
     except ValueError as exc:
         print(f"topomesh-remesh: {exc}", file=sys.stderr)
         return 2
+    except MemoryError as exc:  # RemeshMemoryError: refused before the heavy stages
+        print(f"topomesh-remesh: {exc}", file=sys.stderr)
+        return 1
     if suffix == ".dmc":
         from topomesh.codec import encode
 

@@ -29,12 +29,16 @@ DMC core turns a closed occupancy into a watertight, edge-manifold, outward-orie
 internal shells.
 
 Memory: two or three bit-packed corner sets of ``(res + 1)^3`` bits (139 MB each at 1024; up to
-five at a time in the true-surface stage) and per-band-corner arrays; no dense float grid.
+five at a time in the true-surface stage) and per-band-corner arrays; no dense float grid. The peak
+is about 1 KiB per band corner on the CPU (the band grows as surface area x res^2: fandisk at 1024^3
+has about 10 M corners; a 100-triangle soup that fills its box, about 66 M), so on the CPU ``remesh``
+refuses, with ``RemeshMemoryError``, a band that would not fit in the free memory (``check_memory``).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -50,6 +54,7 @@ from topomesh.remesh.clean import clean_mesh, submesh
 from topomesh.remesh.distance import DISTANCES, KAPPA, build_field
 from topomesh.remesh.solid import build_solid
 from topomesh.remesh.true_surface import true_occupancy
+from topomesh.utils.memory import available_memory
 from topomesh.utils.warp_setup import init_warp
 
 DEFAULT_SURFACE = "true"  # the envelope is kept wherever the input is open or thin (remesh.true_surface)
@@ -125,6 +130,31 @@ def _surface_voxels(blocked_pts: torch.Tensor, reach, layout: bitgrid.Layout, re
     return coords[surf], occ[surf]
 
 
+# Peak host memory per band corner on the CPU, the largest measured (soup.stl at 256 and 512³,
+# fandisk.obj at 512³: 0.55-1.0 KiB with the process's own half GB). The band is known before the heavy
+# stages, so a job that cannot fit stops with a clear error instead of being killed by the kernel.
+PEAK_BYTES_PER_BAND_CORNER = 1024
+MEMORY_CHECK_ENV = "TOPOMESH_REMESH_MEMORY_CHECK"  # "0" skips the check
+
+
+class RemeshMemoryError(MemoryError):
+    """The remesh would need more host memory than is available (checked before the heavy stages)."""
+
+
+def check_memory(num_corners: int, res: int, device, available: int | None = None) -> None:
+    """RemeshMemoryError if ``num_corners`` band corners need more than ``available`` bytes (default:
+    ``utils.memory.available_memory()``). CPU only: on CUDA torch raises its own out-of-memory error."""
+    if torch.device(device).type != "cpu" or os.environ.get(MEMORY_CHECK_ENV, "1") == "0":
+        return
+    avail = available_memory() if available is None else available
+    need = num_corners * PEAK_BYTES_PER_BAND_CORNER
+    if avail is not None and need > avail:
+        raise RemeshMemoryError(
+            f"remeshing at res {res} needs about {need / 2**30:.1f} GiB of memory ({num_corners:,} band corners), "
+            f"but {avail / 2**30:.1f} GiB is available: use a lower res, a CUDA device or a larger machine "
+            f"({MEMORY_CHECK_ENV}=0 skips this check)")
+
+
 def remesh(verts, faces, res: int = 256, distance: str = "linf", eps: float = DEFAULT_EPS,
            device: str | torch.device = "cpu", verbose: bool = False, crossing_iters: int = 4,
            surface: str = DEFAULT_SURFACE) -> RemeshResult:
@@ -142,7 +172,8 @@ def remesh(verts, faces, res: int = 256, distance: str = "linf", eps: float = DE
             input's surface (``remesh.true_surface``); open parts and parts thinner than about a voxel
             keep the envelope. ``"envelope"``: the whole output is the boundary of the eps-envelope.
     Raises:
-        MeshInputError (a ValueError) for unusable input; ValueError for bad parameters.
+        MeshInputError (a ValueError) for unusable input; ValueError for bad parameters;
+        RemeshMemoryError (a MemoryError) on the CPU when the band would not fit in the free memory.
     """
     check_params(res, distance, eps, crossing_iters, surface)
     surface = surface_name(surface)
@@ -184,6 +215,7 @@ def _remesh(verts, faces, res: int, distance: str, eps: float, dev: str, verbose
     band = bitgrid.points_of(layout, band_words)  # (M, 3), in point-key order
     del band_words
     clock.lap("band")
+    check_memory(int(band.shape[0]), res, dev)
 
     band_d = dfield.at_corners(band)
     is_blocked = band_d < eps
