@@ -48,7 +48,7 @@ from topomesh.metrics import (
 from topomesh.remesh.distance import KAPPA
 from topomesh.remesh.io import load_mesh
 from topomesh.remesh.normalize import padding_voxels
-from topomesh.remesh.pipeline import DEFAULT_EPS, remesh
+from topomesh.remesh.pipeline import DEFAULT_EPS, RemeshMemoryError, remesh
 
 REPO = Path(__file__).resolve().parents[2]
 DEFAULT_MESHES = ["fandisk.obj", "spot.obj", "featuretype.stl"]
@@ -290,7 +290,7 @@ def main(argv=None) -> None:
         if m != "mesh2sdf":
             run_ours(*w0, 32, m, args.eps, args.device, 1)
 
-    rows, angles, closed = [], {}, set()
+    rows, angles, closed, skipped = [], {}, set(), []
     for name in tqdm(args.meshes, desc="meshes"):
         v, f = load_mesh(args.mesh_dir / name)
         vt, ft = torch.as_tensor(v, dtype=torch.float64), torch.as_tensor(f, dtype=torch.long)
@@ -306,7 +306,13 @@ def main(argv=None) -> None:
                     ov, of, dt, voxel = run_mesh2sdf(v, f, res, padding_voxels(KAPPA * args.eps))
                     times, stats = {}, {}
                 else:
-                    ov, of, dt, times, voxel, stats = run_ours(v, f, res, method, args.eps, args.device, args.repeats)
+                    try:
+                        ov, of, dt, times, voxel, stats = run_ours(v, f, res, method, args.eps, args.device,
+                                                                   args.repeats)
+                    except RemeshMemoryError as exc:  # refused up front: record it, go on with the others
+                        skipped.append({"mesh": name, "res": res, "method": method, "reason": str(exc)})
+                        tqdm.write(f"{name} res {res} {method}: skipped: {exc}")
+                        continue
                 row = {"res": res, "device": "cpu" if method == "mesh2sdf" else args.device,
                        **measure(name, method, vt, ft, ov, of, dt, voxel, settings, args.tau_vox),
                        **{f"t_{k}": times.get(k, 0.0) for k in STAGES},
@@ -327,7 +333,7 @@ def main(argv=None) -> None:
         wr.writerows(rows)
     summary = {"device": args.device, "device_name": dev_name, "eps": args.eps, "res": resolutions,
                "points": args.points, "tau": args.tau, "tau_vox": args.tau_vox, "closed_meshes": sorted(closed),
-               **summarize([r for r in rows if r["res"] == resolutions[0]], methods, closed)}
+               "skipped": skipped, **summarize([r for r in rows if r["res"] == resolutions[0]], methods, closed)}
     (args.out / f"{stem}_summary.json").write_text(json.dumps(summary, indent=2))
     print(json.dumps(summary["targets"], indent=2))
     if args.table is not None:
