@@ -30,8 +30,8 @@ internal shells.
 
 Memory: two or three bit-packed corner sets of ``(res + 1)^3`` bits (139 MB each at 1024; up to
 five at a time in the true-surface stage) and per-band-corner arrays; no dense float grid. The peak
-is about 1 KiB per band corner on the CPU (the band grows as surface area x res^2: fandisk at 1024^3
-has about 10 M corners; a 100-triangle soup that fills its box, about 66 M), so on the CPU ``remesh``
+is about 1 KiB per band corner on the CPU (the band grows as surface area x res^2: fandisk has 2.6 M
+corners at 512^3; a 100-triangle soup that fills its box, 83 M at 1024^3), so on the CPU ``remesh``
 refuses, with ``RemeshMemoryError``, a band that would not fit in the free memory (``check_memory``).
 """
 
