@@ -4,8 +4,9 @@ card) from a training run of ``model=latent_flow``.
 SRC is a run folder (its ``checkpoints/last.ckpt``), a Lightning checkpoint, or a generator weights
 file (re-exported, e.g. to float16 or with a new status). ``--evaluation`` adds a test report's
 ``metrics.json`` (``<run>/test/generation/metrics.json``) to the provenance, ``--status`` the card's
-status line, ``--fp16`` stores float16 tensors; the card is written beside OUT as ``MODEL_CARD.md``
-(or to ``--card``). Shipping a new generator:
+status line, ``--fp16`` stores float16 tensors; the card is written beside OUT
+(``weights.card_path``: ``MODEL_CARD64.md`` for ``generator64.pt``, ``MODEL_CARD.md`` for most names) or
+to ``--card``. Shipping a new generator:
 
     python -m topomesh.cli.export_generator <run> src/topomesh/generation/weights/generator.pt \\
         --evaluation <run>/test/generation/metrics.json --status "..."
@@ -27,7 +28,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
     ap.add_argument("src", help="run folder, Lightning checkpoint (.ckpt) or generator weights file (.pt)")
     ap.add_argument("out", help="the generator weights file to write (.pt)")
-    ap.add_argument("--card", default=None, help="model card path (default: MODEL_CARD.md beside OUT)")
+    ap.add_argument("--card", default=None,
+                    help="model card (default beside OUT: MODEL_CARD<x>.md for generator<x>.pt, else MODEL_CARD.md)")
     ap.add_argument("--evaluation", default=None, help="a generation test's metrics.json to record")
     ap.add_argument("--status", default=None, help="the card's status paragraph")
     ap.add_argument("--fp16", action="store_true", help="store float16 tensors")
@@ -55,6 +57,7 @@ def main(argv=None) -> int:
     args = parse_args(argv)
     from topomesh.generation.model_card import write_card
     from topomesh.generation.weights import (
+        card_path,
         checkpoint_generator,
         generator_from_state,
         read_generator,
@@ -95,7 +98,7 @@ def main(argv=None) -> int:
         if args.status:
             provenance["status"] = args.status
         size = save_generator(args.out, gen, config["vae"], provenance, fp16=args.fp16)
-        card = Path(args.card) if args.card else Path(args.out).with_name("MODEL_CARD.md")
+        card = Path(args.card) if args.card else card_path(args.out)
         write_card(args.out, card)
     except (WeightsError, ValueError, json.JSONDecodeError) as exc:
         return _fail(str(exc))

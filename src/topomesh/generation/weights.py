@@ -44,7 +44,17 @@ WEIGHTS_DIR = Path(__file__).resolve().parent / "weights"
 # The shipped generators by the resolution they decode at: 32^3 is the default (the fastest on a CPU),
 # 64^3 the issue's target resolution (closer to the held-out shapes). Each has its model card beside it.
 SHIPPED_GENERATORS = {32: WEIGHTS_DIR / "generator.pt", 64: WEIGHTS_DIR / "generator64.pt"}
-SHIPPED_CARDS = {32: WEIGHTS_DIR / "MODEL_CARD.md", 64: WEIGHTS_DIR / "MODEL_CARD64.md"}
+
+
+def card_path(weights) -> Path:
+    """The model card beside a generator file: ``MODEL_CARD<x>.md`` for ``generator<x>.pt`` (so the
+    shipped files' cards do not overwrite each other), ``MODEL_CARD.md`` for any other name."""
+    p = Path(weights)
+    return p.with_name(f"MODEL_CARD{p.stem.removeprefix('generator')}.md" if p.stem.startswith("generator")
+                       else "MODEL_CARD.md")
+
+
+SHIPPED_CARDS = {res: card_path(p) for res, p in SHIPPED_GENERATORS.items()}
 DEFAULT_GENERATOR = SHIPPED_GENERATORS[32]
 CKPT_PREFIX = "generator."  # LatentFlowModule keeps the LatentGenerator as ``self.generator``
 CKPT_KEY = "topomesh_generator"  # the checkpoint entry with the generator's spec and VAE (on_save_checkpoint)
