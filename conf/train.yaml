@@ -28,7 +28,7 @@ test: true
 # resume: a checkpoint file, or "last" (the last.ckpt of this run's checkpoint folder; pair it with
 # hydra.run.dir=<the interrupted run's folder>)
 ckpt_path: null
-init_weights: null   # start the network from a weights file, a run's checkpoint or "shipped" (fine-tuning; a new run)
+init_weights: null   # start the network from a weights file, a run's checkpoint, "shipped" or (generators) "shipped64" (fine-tuning; a new run)
 init_new: []         # generators: modules the init_weights file lacks, kept fresh (e.g. [structure.refine])
 # multi-resolution test after the final one: null, a list (e.g. [32, 64, 128]) or "trained" (every stage
 # of callbacks.progressive_resolution); metrics test_res<r>/*, meshes under <run>/test_res<r>

@@ -17,6 +17,7 @@ latent_weight: 1.0
 trained_stages: [structure, latent]  # a stage left out is frozen (e.g. a new structure stage beside a trained DiT)
 threshold: 0.0          # of the sampled occupancy signal (-1 empty, +1 occupied)
 min_component: 0        # sampled structures drop 26-connected components smaller than this (0: none)
+structure_target: shell # stage 1 models the latent voxels (shell) or their filled solid (solid: closed walls)
 # test: sampling and evaluation (per class against the test split; generation.evaluate)
 sample_steps: 25
 sample_cfg: 3.0

@@ -298,3 +298,76 @@ def test_min_component_removes_stray_voxels_from_samples():
     assert build_generator(gen.spec()).min_component == 4
     with pytest.raises(ValueError, match="min_component must be >= 0"):
         LatentGenerator(gen.structure, gen.dit, CLASSES, [0.0] * 4, [1.0] * 4, 8, 32, min_component=-1)
+
+
+def _scipy_fill(occ: torch.Tensor):
+    import numpy as np
+    from scipy import ndimage
+
+    return np.stack([ndimage.binary_fill_holes(o[0].numpy() > 0.5) for o in occ])
+
+
+def test_fill_enclosed_agrees_with_scipy_and_leaves_leaking_shells_open():
+    from topomesh.generation.structure import fill_enclosed
+
+    shell, _ = shell_and_plane()
+    occ = occupancy_grid(torch.cat((torch.zeros_like(shell[:, :1]), shell), 1), 1, 8)
+    filled = fill_enclosed(occ)
+    assert int(filled.sum()) == 4 ** 3  # the cube [2, 5]³ with its 2³ cavity
+    leaky = occ.clone()
+    leaky[0, 0, 2, 3, 3] = 0.0  # a one-voxel hole in a wall: the cavity joins the outside
+    assert torch.equal(fill_enclosed(leaky), leaky)
+    g = torch.Generator().manual_seed(2)
+    rand = (torch.rand(4, 1, 9, 9, 9, generator=g) < 0.45).float()  # random sets with many cavities
+    got = fill_enclosed(rand)
+    assert bool((got > rand).any())
+    assert torch.equal(got[:, 0] > 0.5, torch.from_numpy(_scipy_fill(rand)))
+
+
+def test_solid_shell_is_the_boundary_layer_and_closes_every_solid():
+    from topomesh.generation.structure import fill_enclosed, solid_shell, structure_occupancy, structure_volume
+
+    shell, _ = shell_and_plane()
+    occ = occupancy_grid(torch.cat((torch.zeros_like(shell[:, :1]), shell), 1), 1, 8)
+    assert torch.equal(solid_shell(fill_enclosed(occ)), occ)  # a one-voxel shell round-trips exactly
+    assert torch.equal(structure_occupancy(structure_volume(occ, "solid"), "solid"), occ)
+    assert torch.equal(structure_volume(occ, "shell"), occ)
+    g = torch.Generator().manual_seed(5)
+    smooth = torch.nn.functional.avg_pool3d(torch.rand(3, 1, 12, 12, 12, generator=g), 3, stride=1)
+    solid = (smooth > 0.5).float()  # random blobs (10³), with cavities and parts touching the border
+    layer = solid_shell(solid)
+    assert bool((layer <= solid).all()) and bool((layer < solid).any())
+    # every solid voxel is on the layer or enclosed by it: the layer has no gap to the outside
+    assert bool((fill_enclosed(layer) >= solid).all())
+    full = torch.ones(1, 1, 6, 6, 6)
+    assert int(solid_shell(full).sum()) == 6 ** 3 - 4 ** 3  # the grid's border counts as outside
+    with pytest.raises(ValueError, match="structure_target must be one of"):
+        structure_volume(occ, "volume")
+
+
+def test_a_solid_structure_stage_learns_a_closed_shell():
+    """Trained on the cube shell's solid, stage 1 samples the shell itself (its solid's boundary), and
+    the spec keeps the target."""
+    torch.manual_seed(0)
+    gen = LatentGenerator(StructureFlow(2, 32, 2, 2, 2, 2.0, 4), SparseLatentDiT(2, 2, 32, 2, 2, 128, 2.0, 4),
+                          CLASSES, [0.0, 0.0], [1.0, 1.0], 8, 32, structure_target="solid")
+    shell, plane = shell_and_plane()
+    opt = torch.optim.AdamW(gen.structure.parameters(), 3e-3)
+    for _ in range(200):
+        labels = torch.tensor([0, 1, 0, 1])
+        coords = torch.cat([torch.cat((torch.full((c.shape[0], 1), b), c), 1)
+                            for b, c in enumerate([shell, plane, shell, plane])])
+        terms = gen.losses(coords, torch.zeros(coords.shape[0], 2), labels, 8, stages=["structure"])
+        opt.zero_grad()
+        terms["structure"].backward()
+        opt.step()
+    ref = {tuple(c) for c in shell.tolist()}
+    coords = gen.sample_structure(torch.tensor([0, 0]), 8, steps=10, cfg=2.0)
+    for b in range(2):
+        got = {tuple(c) for c in coords[coords[:, 0] == b, 1:].tolist()}
+        assert len(got & ref) / len(got | ref) > 0.8
+    spec = gen.spec()
+    assert spec["structure_target"] == "solid" and build_generator(spec).structure_target == "solid"
+    assert "structure_target" not in tiny().spec()  # files written before it stay as they were
+    with pytest.raises(ValueError, match="structure_target must be one of"):
+        LatentGenerator(gen.structure, gen.dit, CLASSES, [0.0] * 2, [1.0] * 2, 8, 32, structure_target="volume")

@@ -202,11 +202,16 @@ def _init_generator(model, path: str, new: Sequence[str] = ()) -> None:
     """``init_network`` for a latent generator: the same classes in the same order (the label embeddings
     are per class), the networks' shapes equal, but for the modules ``new`` (which keep their
     initialisation); the latent statistics stay the data's."""
-    from topomesh.generation.weights import DEFAULT_GENERATOR, generator_state
+    from topomesh.generation.weights import DEFAULT_GENERATOR, generator_state, shipped_generator
     from topomesh.pretrained.weights import WeightsError
 
     if path == "shipped":
         path = str(DEFAULT_GENERATOR)
+    elif path.startswith("shipped") and path[len("shipped"):].isdigit():  # shipped64: the 64^3 file
+        try:
+            path = str(shipped_generator(int(path[len("shipped"):])))
+        except ValueError as exc:
+            raise ConfigError(f"init_weights: {exc}") from exc
     try:
         state, config = generator_state(path)
     except (WeightsError, FileNotFoundError) as exc:

@@ -22,11 +22,14 @@ from torch import nn
 from topomesh.generation import flow
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import (
+    STRUCTURE_TARGETS,
     StructureFlow,
     drop_small_components,
     occupancy_grid,
     occupancy_signal,
     signal_to_coords,
+    structure_occupancy,
+    structure_volume,
 )
 from topomesh.models.sparse.tensor import SparseVoxelTensor
 
@@ -64,14 +67,20 @@ class LatentGenerator(nn.Module):
         threshold: of the sampled occupancy signal (0: the midpoint of -1 / +1).
         min_component: sampled structures lose their 26-connected components of fewer voxels than this
             (stray voxels the decoder would turn into floating specks; 0: keep everything).
+        structure_target: what stage 1 models, ``"shell"`` (the latent voxels themselves) or ``"solid"``
+            (the shell with its enclosed cavity filled, ``structure.fill_enclosed``; a sample's voxels are
+            its boundary layer, ``structure.solid_shell``, which has no gaps in its walls).
     """
 
     def __init__(self, structure: StructureFlow, dit: SparseLatentDiT, classes: Sequence[str],
                  latent_mean: Sequence[float], latent_std: Sequence[float], latent_res: int, res: int,
-                 threshold: float = 0.0, min_component: int = 0):
+                 threshold: float = 0.0, min_component: int = 0, structure_target: str = "shell"):
         super().__init__()
         if min_component < 0:
             raise ValueError(f"min_component must be >= 0, got {min_component}")
+        if structure_target not in STRUCTURE_TARGETS:
+            raise ValueError(f"structure_target must be one of {list(STRUCTURE_TARGETS)}, got {structure_target!r}")
+        self.structure_target = structure_target
         classes = [str(c) for c in classes]
         if len(set(classes)) != len(classes):
             raise ValueError(f"class names must be unique, got {classes}")
@@ -144,7 +153,7 @@ class LatentGenerator(nn.Module):
         lab = self.drop_labels(labels, label_dropout, generator)
         zero = torch.zeros((), device=dev)
         # the random draws happen for both stages either way, so a stage's noise does not depend on the other
-        x0 = occupancy_signal(occupancy_grid(coords, b, latent_res))
+        x0 = occupancy_signal(structure_volume(occupancy_grid(coords, b, latent_res), self.structure_target))
         t = flow.sample_t(b, dev, t_sampling, generator=generator)
         eps = flow.randn(x0.shape, generator, dev)
         structure = flow.flow_matching_loss(lambda x, tt: self.structure(x, tt, lab), x0, t, eps) \
@@ -198,7 +207,8 @@ class LatentGenerator(nn.Module):
         self.structure.check_res(r)
         noise = _item_noise([(1, 1, r, r, r)] * labels.shape[0], generators, labels.device)
         x = flow.euler_sample(self._structure_velocity(labels, cfg), noise, steps, shift)
-        return drop_small_components(signal_to_coords(x, self.threshold), r, self.min_component)
+        occ = structure_occupancy((x > self.threshold).float(), self.structure_target)
+        return drop_small_components(signal_to_coords(occ, 0.5), r, self.min_component)
 
     @torch.no_grad()
     def sample_features(self, coords: torch.Tensor, labels: torch.Tensor, latent_res: int | None = None,
@@ -293,7 +303,8 @@ class LatentGenerator(nn.Module):
                 "latent_mean": [float(v) for v in self.latent_mean.cpu()],
                 "latent_std": [float(v) for v in self.latent_std.cpu()],
                 "latent_res": self.latent_res, "res": self.res, "threshold": self.threshold,
-                **({"min_component": self.min_component} if self.min_component else {})}
+                **({"min_component": self.min_component} if self.min_component else {}),
+                **({"structure_target": self.structure_target} if self.structure_target != "shell" else {})}
 
 
 def _item_generators(seed: int, start: int, count: int) -> list[torch.Generator]:
@@ -319,4 +330,5 @@ def build_generator(spec: dict) -> LatentGenerator:
         raise ValueError(f"generator config lacks {missing}")
     return LatentGenerator(StructureFlow(**spec["structure"]), SparseLatentDiT(**spec["dit"]), spec["classes"],
                            spec["latent_mean"], spec["latent_std"], spec["latent_res"], spec["res"],
-                           spec.get("threshold", 0.0), spec.get("min_component", 0))
+                           spec.get("threshold", 0.0), spec.get("min_component", 0),
+                           spec.get("structure_target", "shell"))

@@ -51,7 +51,7 @@ class LatentFlowModule(L.LightningModule):
         trained_stages: the stages that train ("structure", "latent"); the other's network is frozen
             and its loss not computed in training (for example a new structure stage beside a trained
             feature stage).
-        threshold: of the sampled occupancy signal.  min_component: ``LatentGenerator``'s (sampling).
+        threshold: of the sampled occupancy signal.  min_component, structure_target: ``LatentGenerator``'s.
         sample_steps, sample_cfg, sample_shift: sampling in test.
         test_samples: shapes sampled per class in test (None: as many as its test items).
         test_points: points per shape for the metrics.  test_baseline: also score training shapes
@@ -67,7 +67,8 @@ class LatentFlowModule(L.LightningModule):
                  scheduler_interval: str = "step", label_dropout: float = 0.1, t_sampling: str = "logit_normal",
                  structure_weight: float = 1.0, latent_weight: float = 1.0,
                  trained_stages: Sequence[str] = STAGES, threshold: float = 0.0, min_component: int = 0,
-                 sample_steps: int = 25, sample_cfg: float = 3.0, sample_shift: float = 1.0,
+                 structure_target: str = "shell", sample_steps: int = 25, sample_cfg: float = 3.0,
+                 sample_shift: float = 1.0,
                  test_samples: int | None = None, test_points: int = 2048, test_baseline: bool = True,
                  test_stage2: bool = False, render_size: int = 128, decode_batch_size: int = 16, seed: int = 0,
                  export: bool = True):
@@ -86,7 +87,7 @@ class LatentFlowModule(L.LightningModule):
         self.generator = LatentGenerator(StructureFlow(n, **structure),
                                          SparseLatentDiT(n, int(latent_channels), **dit), list(classes),
                                          latent_mean, latent_std, int(latent_res), int(res), threshold,
-                                         int(min_component))
+                                         int(min_component), structure_target)
         self.vae_identity = dict(vae or {})
         self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.scheduler_interval = scheduler_interval
