@@ -201,6 +201,7 @@ def test_a_new_structure_stage_trains_beside_a_frozen_dit(smoke_run, tmp_path, c
     (["init_new=[structure.refine]"], "init_weights is not set"),
     (["init_new=[structure.nothing]", "init_weights=GEN"], "has no module 'structure.nothing'"),
     (["model.structure.conv_blocks=1", "init_weights=GEN"], "first mismatch: structure.refine"),
+    (["init_weights=shipped7"], r"no generator is shipped for res 7; shipped: \[32, 64\]"),
 ])
 def test_bad_init_new_fails_with_the_reason(smoke_run, tmp_path, overrides, message):
     gen = str(smoke_run[0] / "generator.pt")
