@@ -345,9 +345,12 @@ def test_solid_shell_is_the_boundary_layer_and_closes_every_solid():
         structure_volume(occ, "volume")
 
 
-def test_a_solid_structure_stage_learns_a_closed_shell():
-    """Trained on the cube shell's solid, stage 1 samples the shell itself (its solid's boundary), and
-    the spec keeps the target."""
+def test_a_solid_structure_stage_learns_a_closed_shell(tmp_path):
+    """Trained on the cube shell's solid, stage 1 samples the shell itself (its solid's boundary); the
+    spec, a saved file and its model card keep the target."""
+    from topomesh.generation.model_card import write_card
+    from topomesh.generation.weights import load_generator, save_generator
+
     torch.manual_seed(0)
     gen = LatentGenerator(StructureFlow(2, 32, 2, 2, 2, 2.0, 4), SparseLatentDiT(2, 2, 32, 2, 2, 128, 2.0, 4),
                           CLASSES, [0.0, 0.0], [1.0, 1.0], 8, 32, structure_target="solid")
@@ -369,5 +372,8 @@ def test_a_solid_structure_stage_learns_a_closed_shell():
     spec = gen.spec()
     assert spec["structure_target"] == "solid" and build_generator(spec).structure_target == "solid"
     assert "structure_target" not in tiny().spec()  # files written before it stay as they were
+    save_generator(tmp_path / "g.pt", gen, {"state_sha256": "0" * 64, "file": "topovae.pt"})
+    assert load_generator(tmp_path / "g.pt")[0].structure_target == "solid"
+    assert "stage 1 models the solid" in write_card(tmp_path / "g.pt", tmp_path / "CARD.md").read_text()
     with pytest.raises(ValueError, match="structure_target must be one of"):
         LatentGenerator(gen.structure, gen.dit, CLASSES, [0.0] * 2, [1.0] * 2, 8, 32, structure_target="volume")

@@ -39,7 +39,9 @@ def model_card(info: GeneratorInfo, size: int | None = None) -> str:
             "- latent DiT (stage 2, rectified flow over the occupied voxels' latents): "
             + ", ".join(f"{k}={v}" for k, v in g["dit"].items()),
             f"- latent grid {g['latent_res']}³, decoded by the VAE at {g['res']}³; occupancy threshold "
-            f"{g['threshold']}",
+            f"{g['threshold']}" + ("; stage 1 models the solid (the shell with its cavity filled), and a sample's "
+                                   "latent voxels are its boundary layer" if g.get("structure_target") == "solid"
+                                   else ""),
             f"- classes ({len(g['classes'])}): {', '.join(g['classes']) or '(unconditional only)'}; classifier-free "
             "guidance through the extra 'no class' label", "",
             "## VAE", "",
