@@ -9,7 +9,10 @@ occupancy with a VAE; at these resolutions the volume itself is small enough to 
 The data are thin shells (the latent voxels hold the surface), and a patch transformer alone leaves
 gaps in their walls where patches meet: at 16³ only about 1 sample in 5 was a closed shell, against
 every data item. ``conv_blocks`` adds residual 3³ convolutions at the full grid resolution that
-correct the transformer's velocity from the signal's neighbourhood (``ConvRefine``).
+correct the transformer's velocity from the signal's neighbourhood (``ConvRefine``). With
+``structure_target="solid"`` stage 1 models the shell's solid instead (``fill_enclosed``: a blob
+without thin walls), and a sample's latent voxels are the solid's boundary layer (``solid_shell``),
+closed whatever the sample.
 """
 
 from __future__ import annotations
