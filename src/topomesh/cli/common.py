@@ -205,11 +205,10 @@ def _init_generator(model, path: str, new: Sequence[str] = ()) -> None:
     from topomesh.generation.weights import DEFAULT_GENERATOR, generator_state, shipped_generator
     from topomesh.pretrained.weights import WeightsError
 
-    if path == "shipped":
-        path = str(DEFAULT_GENERATOR)
-    elif path.startswith("shipped") and path[len("shipped"):].isdigit():  # shipped64: the 64^3 file
+    res = path.removeprefix("shipped")
+    if path.startswith("shipped") and (res == "" or res.isdigit()):  # shipped: the default, shipped64: 64^3
         try:
-            path = str(shipped_generator(int(path[len("shipped"):])))
+            path = str(shipped_generator(int(res)) if res else DEFAULT_GENERATOR)
         except ValueError as exc:
             raise ConfigError(f"init_weights: {exc}") from exc
     try:

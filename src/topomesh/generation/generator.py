@@ -22,8 +22,8 @@ from torch import nn
 from topomesh.generation import flow
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import (
-    STRUCTURE_TARGETS,
     StructureFlow,
+    check_target,
     drop_small_components,
     occupancy_grid,
     occupancy_signal,
@@ -78,9 +78,7 @@ class LatentGenerator(nn.Module):
         super().__init__()
         if min_component < 0:
             raise ValueError(f"min_component must be >= 0, got {min_component}")
-        if structure_target not in STRUCTURE_TARGETS:
-            raise ValueError(f"structure_target must be one of {list(STRUCTURE_TARGETS)}, got {structure_target!r}")
-        self.structure_target = structure_target
+        self.structure_target = check_target(structure_target)
         classes = [str(c) for c in classes]
         if len(set(classes)) != len(classes):
             raise ValueError(f"class names must be unique, got {classes}")

@@ -49,6 +49,13 @@ def signal_to_coords(x: torch.Tensor, threshold: float = 0.0) -> torch.Tensor:
 STRUCTURE_TARGETS = ("shell", "solid")
 
 
+def check_target(target: str) -> str:
+    """``target`` if it names a structure target, else ValueError listing them."""
+    if target not in STRUCTURE_TARGETS:
+        raise ValueError(f"structure_target must be one of {list(STRUCTURE_TARGETS)}, got {target!r}")
+    return target
+
+
 def _dilate6(x: torch.Tensor) -> torch.Tensor:
     """6-neighbourhood dilation of a {0, 1} volume (B, 1, R, R, R), the grid's outside counted as 0."""
     y = x.clone()
@@ -93,16 +100,12 @@ def solid_shell(solid: torch.Tensor) -> torch.Tensor:
 
 def structure_volume(occ: torch.Tensor, target: str) -> torch.Tensor:
     """What stage 1 models for a latent occupancy (B, 1, R, R, R): the shell itself, or its solid."""
-    if target not in STRUCTURE_TARGETS:
-        raise ValueError(f"structure_target must be one of {list(STRUCTURE_TARGETS)}, got {target!r}")
-    return occ if target == "shell" else fill_enclosed(occ)
+    return occ if check_target(target) == "shell" else fill_enclosed(occ)
 
 
 def structure_occupancy(volume: torch.Tensor, target: str) -> torch.Tensor:
     """Inverse of ``structure_volume`` for a sampled volume (B, 1, R, R, R) in {0, 1}: the latent voxels."""
-    if target not in STRUCTURE_TARGETS:
-        raise ValueError(f"structure_target must be one of {list(STRUCTURE_TARGETS)}, got {target!r}")
-    return volume if target == "shell" else solid_shell(volume)
+    return volume if check_target(target) == "shell" else solid_shell(volume)
 
 
 def drop_small_components(coords: torch.Tensor, res: int, min_size: int) -> torch.Tensor:
