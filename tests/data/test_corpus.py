@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 import torch
+import trimesh
 
 from tests.helpers import assert_valid_mesh
 from topomesh import codec
@@ -147,3 +149,15 @@ def test_corpus_config_errors():
         CorpusSource({"a": {"source": ProceduralSource(2)}}, prepare_splits=["val"])
     with pytest.raises(DataSourceError, match="by split"):
         CorpusSource({"a": {"source": ProceduralSource(2)}}).prepared_root(settings(), "unused", select=bool)
+
+
+def test_flat_procedural_source_writes_its_own_squashed_items(tmp_path):
+    plain, flat = ProceduralSource(3, seed=1), ProceduralSource(3, seed=1, flat=[0.05, 0.08])
+    a, b = plain.mesh_folder(tmp_path), flat.mesh_folder(tmp_path)
+    assert a != b and sorted(p.name for p in a.glob("*.obj")) == sorted(p.name for p in b.glob("*.obj"))
+    for p in b.glob("*.obj"):  # the same parts (same faces), thinner
+        m, m0 = trimesh.load(p, process=False), trimesh.load(a / p.name, process=False)
+        assert np.array_equal(m.faces, m0.faces) and m.volume < 0.5 * m0.volume and m.is_watertight
+    assert "flattened to aspect 0.05-0.08" in flat.describe()
+    with pytest.raises(DataSourceError, match=r"data\.source\.flat"):
+        ProceduralSource(2, flat=[0.5, 0.1])

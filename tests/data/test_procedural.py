@@ -22,6 +22,7 @@ from topomesh.data.procedural import (
     cad_shapes,
     check_kinds,
     family_of,
+    flatten,
     write_cad_shapes,
 )
 
@@ -101,6 +102,42 @@ def test_items_are_deterministic_and_depend_on_seed_and_index():
     a = cad_shapes(4, seed=2, kinds=["spur_gear", "pulley"])
     assert [family_of(n) for n, _, _ in a] == ["spur_gear", "pulley", "spur_gear", "pulley"]
     assert not np.array_equal(a[0][1], a[2][1])
+
+
+def _aspect(v: np.ndarray) -> float:
+    """Shortest / longest extent along the vertices' principal axes (the random rotation removed)."""
+    c = v - v.mean(0)
+    x = c @ np.linalg.eigh(c.T @ c)[1]
+    e = x.max(0) - x.min(0)
+    return float(e.min() / e.max())
+
+
+def test_flat_parts_are_the_same_parts_squashed_into_watertight_plates():
+    # a gear, a bolt, a tee, a housing, a union: each squashed to an aspect ratio in the range, still one closed solid
+    for i in (28, 25, 26, 33, 37):
+        name, v, f = cad_shape(i, seed=3)
+        name_f, vf, ff = cad_shape(i, seed=3, flat=(0.03, 0.1))
+        assert name_f == name and len(vf) == len(v) and np.array_equal(ff, f)  # same part, same label
+        assert 0.03 * 0.9 < _aspect(vf) < 0.1 * 1.1 and _aspect(v) > 0.2
+        m = trimesh.Trimesh(vf, ff, process=False)
+        assert m.is_watertight and m.is_winding_consistent and m.volume > 0
+        again = cad_shape(i, seed=3, flat=(0.03, 0.1))[1]
+        assert np.array_equal(again, vf)
+
+
+def test_flatten_squashes_the_shortest_side_and_never_stretches():
+    from topomesh.data.cad.primitives import box
+
+    b = flatten(box([1.0, 0.5, 0.8]), 0.1).bounding_box()
+    assert np.allclose(np.array(b[3:]) - np.array(b[:3]), [1.0, 0.1, 0.8])
+    b = flatten(box([1.0, 0.05, 0.8]), 0.1).bounding_box()  # already thinner: unchanged
+    assert np.allclose(np.array(b[3:]) - np.array(b[:3]), [1.0, 0.05, 0.8])
+
+
+@pytest.mark.parametrize("flat", [(0.0, 0.1), (0.2, 0.1), (0.1, 1.5), (0.1,), "thin"])
+def test_bad_flat_ranges_are_refused(flat):
+    with pytest.raises(ValueError, match="flat"):
+        cad_shape(0, flat=flat)
 
 
 def test_write_cad_shapes_names_carry_the_family(tmp_path):

@@ -13,6 +13,11 @@ class label, read back from an item's name with ``family_of``.
     shapes = cad_shapes(8, seed=0)            # [(name, verts (V, 3) float64, faces (F, 3) int64), ...]
     write_cad_shapes(folder, 8, seed=0)       # the same as OBJ files, for ``prepare_dataset``
     family_of("0012_spur_gear")               # "spur_gear"
+    cad_shapes(8, seed=0, flat=(0.02, 0.15))  # the same parts squashed into plates (``flatten``)
+
+``flat`` covers what the families rarely make: parts much thinner than they are wide. Their shortest side
+is at least a third of their longest for 95 % of the items, while a third of the shared real meshes
+(trays, plates, lattices) are under a tenth.
 """
 
 from __future__ import annotations
@@ -148,12 +153,43 @@ def check_kinds(kinds: Sequence[str] | None) -> tuple[str, ...]:
     return kinds
 
 
-def cad_shape(index: int, seed: int = 0, kinds: Sequence[str] | None = None) -> tuple[str, np.ndarray, np.ndarray]:
+def check_flat(flat: Sequence[float] | None) -> tuple[float, float] | None:
+    """``flat`` as a (lo, hi) pair with 0 < lo <= hi <= 1, or None."""
+    if flat is None:
+        return None
+    try:
+        lo, hi = (float(x) for x in flat)
+    except (TypeError, ValueError):
+        raise ValueError(f"flat must be a pair [lo, hi] of aspect ratios, got {flat!r}") from None
+    if not 0.0 < lo <= hi <= 1.0:
+        raise ValueError(f"flat must satisfy 0 < lo <= hi <= 1, got [{lo}, {hi}]")
+    return lo, hi
+
+
+def flatten(solid, aspect: float):
+    """``solid`` scaled along the axis of its shortest bounding-box side so that this side becomes
+    ``aspect`` times the longest (never stretched: a part already that thin is returned as it is)."""
+    b = solid.bounding_box()
+    ext = np.array(b[3:]) - np.array(b[:3])
+    ax = int(np.argmin(ext))
+    k = min(1.0, aspect * float(ext.max()) / float(ext[ax]))
+    scale = [1.0, 1.0, 1.0]
+    scale[ax] = k
+    return solid.scale(scale)
+
+
+def cad_shape(index: int, seed: int = 0, kinds: Sequence[str] | None = None,
+              flat: Sequence[float] | None = None) -> tuple[str, np.ndarray, np.ndarray]:
     """Shape ``index`` of ``seed``: its kind cycles through ``kinds``, its parameters and a random
     rotation come from ``numpy.random.default_rng([seed, index])``.
 
+    flat: (lo, hi): squash the part along its shortest side to an aspect ratio (shortest / longest
+        side) drawn log-uniformly from [lo, hi] (from its own stream, so the part is the one that
+        ``flat=None`` gives, squashed); its family label stays.
+
     Returns (name, verts (V, 3) float64, faces (F, 3) int64)."""
     kinds = check_kinds(kinds)
+    flat = check_flat(flat)
     kind = kinds[index % len(kinds)]
     rng = np.random.default_rng([int(seed), int(index)])
     if kind in _BUILDERS:  # an original kind, drawn exactly as before
@@ -162,6 +198,9 @@ def cad_shape(index: int, seed: int = 0, kinds: Sequence[str] | None = None) -> 
         from topomesh.data.cad.families import build
 
         solid = build(kind, rng)
+    if flat is not None:
+        u = np.random.default_rng([int(seed), int(index), 1]).uniform()
+        solid = flatten(solid, float(np.exp(np.log(flat[0]) + u * (np.log(flat[1]) - np.log(flat[0])))))
     solid = solid.rotate([float(x) for x in rng.uniform(-30.0, 30.0, 3)])
     mesh = solid.to_mesh()
     verts = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
@@ -182,11 +221,12 @@ def _drop_unused(verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
     return verts[used], remap[faces]
 
 
-def cad_shapes(num: int, seed: int = 0, kinds: Sequence[str] | None = None) -> list[tuple[str, np.ndarray, np.ndarray]]:
+def cad_shapes(num: int, seed: int = 0, kinds: Sequence[str] | None = None,
+               flat: Sequence[float] | None = None) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """The first ``num`` shapes of ``seed`` (see ``cad_shape``)."""
     if num < 1:
         raise ValueError(f"num_shapes must be >= 1, got {num}")
-    return [cad_shape(i, seed, kinds) for i in range(num)]
+    return [cad_shape(i, seed, kinds, flat) for i in range(num)]
 
 
 def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray) -> None:
@@ -198,7 +238,8 @@ def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray) -> None:
     atomic_write(Path(path), ("\n".join(lines) + "\n").encode())
 
 
-def write_cad_shapes(folder, num: int, seed: int = 0, kinds: Sequence[str] | None = None) -> list[Path]:
+def write_cad_shapes(folder, num: int, seed: int = 0, kinds: Sequence[str] | None = None,
+                     flat: Sequence[float] | None = None) -> list[Path]:
     """Write the shapes of ``cad_shapes`` as ``folder/<name>.obj`` (existing files are kept: shapes
     are deterministic). Returns the paths."""
     folder = Path(folder)
@@ -209,7 +250,7 @@ def write_cad_shapes(folder, num: int, seed: int = 0, kinds: Sequence[str] | Non
         name = f"{i:04d}_{kinds[i % len(kinds)]}"
         p = folder / f"{name}.obj"
         if not p.exists():
-            _, v, f = cad_shape(i, seed, kinds)
+            _, v, f = cad_shape(i, seed, kinds, flat)
             write_obj(p, v, f)
         out.append(p)
     return out

@@ -88,16 +88,22 @@ class ProceduralSource(DataSource):
     Args:
         num_shapes: how many shapes (None: 16).  seed: their seed.  kinds: shape kinds to cycle through
             (default: all of ``procedural.KINDS``).
+        flat: [lo, hi]: the same parts squashed to an aspect ratio in that range (``procedural.flatten``).
     """
 
     DEFAULT_SHAPES = 16
 
-    def __init__(self, num_shapes: int | None = DEFAULT_SHAPES, seed: int = 0, kinds: Sequence[str] | None = None):
-        from topomesh.data.procedural import check_kinds
+    def __init__(self, num_shapes: int | None = DEFAULT_SHAPES, seed: int = 0, kinds: Sequence[str] | None = None,
+                 flat: Sequence[float] | None = None):
+        from topomesh.data.procedural import check_flat, check_kinds
 
         num_shapes = self.DEFAULT_SHAPES if num_shapes is None else num_shapes
         if num_shapes < 1:
             raise DataSourceError(f"data.source.num_shapes must be >= 1, got {num_shapes}")
+        try:
+            self.flat = check_flat(flat)
+        except ValueError as exc:
+            raise DataSourceError(f"data.source.flat: {exc}") from None
         self.num_shapes, self.seed, self.kinds = int(num_shapes), int(seed), check_kinds(kinds)
 
     def mesh_folder(self, cache_dir: Path) -> Path:
@@ -105,17 +111,22 @@ class ProceduralSource(DataSource):
         from topomesh.data.procedural import write_cad_shapes
 
         kinds = hashlib.sha256(json.dumps(self.kinds).encode()).hexdigest()[:8]
-        folder = Path(cache_dir) / "procedural" / f"seed{self.seed}-n{self.num_shapes}-{kinds}"
-        write_cad_shapes(folder, self.num_shapes, self.seed, self.kinds)
+        folder = Path(cache_dir) / "procedural" / f"seed{self.seed}-n{self.num_shapes}-{kinds}{self._flat_tag}"
+        write_cad_shapes(folder, self.num_shapes, self.seed, self.kinds, self.flat)
         return folder
+
+    @property
+    def _flat_tag(self) -> str:
+        return "" if self.flat is None else f"-flat{self.flat[0]:g}-{self.flat[1]:g}"
 
     def prepared_root(self, settings, cache_dir, *, workers=0, progress=True, select=None) -> Path:
         return prepare_cached(self.mesh_folder(cache_dir), settings, cache_dir,
-                              f"procedural-s{self.seed}-n{self.num_shapes}", workers=workers, progress=progress,
-                              select=select)
+                              f"procedural-s{self.seed}-n{self.num_shapes}{self._flat_tag}", workers=workers,
+                              progress=progress, select=select)
 
     def describe(self) -> str:
-        return f"procedural ({self.num_shapes} shapes, seed {self.seed})"
+        flat = "" if self.flat is None else f", flattened to aspect {self.flat[0]:g}-{self.flat[1]:g}"
+        return f"procedural ({self.num_shapes} shapes, seed {self.seed}{flat})"
 
 
 class MeshFolderSource(DataSource):
