@@ -159,5 +159,5 @@ def test_flat_procedural_source_writes_its_own_squashed_items(tmp_path):
         m, m0 = trimesh.load(p, process=False), trimesh.load(a / p.name, process=False)
         assert np.array_equal(m.faces, m0.faces) and m.volume < 0.5 * m0.volume and m.is_watertight
     assert "flattened to aspect 0.05-0.08" in flat.describe()
-    with pytest.raises(DataSourceError, match=r"data\.source\.flat"):
+    with pytest.raises(DataSourceError, match=r"data\.source: flat"):
         ProceduralSource(2, flat=[0.5, 0.1])

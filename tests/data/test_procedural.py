@@ -134,6 +134,35 @@ def test_flatten_squashes_the_shortest_side_and_never_stretches():
     assert np.allclose(np.array(b[3:]) - np.array(b[:3]), [1.0, 0.05, 0.8])
 
 
+def _axis_aligned_area(v: np.ndarray, f: np.ndarray) -> float:
+    """The fraction of a mesh's area on faces whose normal is within 1 degree of an axis."""
+    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
+    a = np.linalg.norm(n, axis=1)
+    aligned = np.abs(n).max(1) > np.cos(np.radians(1.0)) * a
+    return float(a[aligned].sum() / a.sum())
+
+
+def test_rotation_zero_keeps_flat_faces_on_the_axis_planes_and_the_same_part():
+    for i in (2, 9, 31):  # plate with holes, plate with a hole grid, chamfered block
+        _, v, f = cad_shape(i, seed=4)
+        _, va, fa = cad_shape(i, seed=4, rotation=0.0)
+        _, vq, fq = cad_shape(i, seed=4, rotation=0.0, quarter_turns=True)
+        assert _axis_aligned_area(v, f) < 0.05 and _axis_aligned_area(va, fa) > 0.5
+        assert _axis_aligned_area(vq, fq) > 0.5 and np.array_equal(fa, f)
+        # the same solid: equal volume, and the rotated part's inertia eigenvalues
+        ma, mr = trimesh.Trimesh(va, fa, process=False), trimesh.Trimesh(v, f, process=False)
+        assert ma.is_watertight and np.isclose(ma.volume, mr.volume, rtol=1e-6)
+        assert np.allclose(np.linalg.eigvalsh(ma.moment_inertia), np.linalg.eigvalsh(mr.moment_inertia), rtol=1e-5)
+    def extents(**kw) -> np.ndarray:
+        return np.ptp(cad_shape(9, seed=4, rotation=0.0, **kw)[1], axis=0)
+
+    # the plate lies another way round: the same extents, permuted
+    assert not np.allclose(extents(quarter_turns=True), extents())
+    assert np.allclose(np.sort(extents(quarter_turns=True)), np.sort(extents()))
+    with pytest.raises(ValueError, match="rotation"):
+        cad_shape(0, rotation=-1.0)
+
+
 @pytest.mark.parametrize("flat", [(0.0, 0.1), (0.2, 0.1), (0.1, 1.5), (0.1,), "thin"])
 def test_bad_flat_ranges_are_refused(flat):
     with pytest.raises(ValueError, match="flat"):

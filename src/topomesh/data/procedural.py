@@ -166,6 +166,13 @@ def check_flat(flat: Sequence[float] | None) -> tuple[float, float] | None:
     return lo, hi
 
 
+def check_rotation(rotation: float) -> float:
+    """``rotation`` as a float angle in [0, 180] degrees."""
+    if not 0.0 <= float(rotation) <= 180.0:
+        raise ValueError(f"rotation must be an angle in [0, 180] degrees, got {rotation}")
+    return float(rotation)
+
+
 def flatten(solid, aspect: float):
     """``solid`` scaled along the axis of its shortest bounding-box side so that this side becomes
     ``aspect`` times the longest (never stretched: a part already that thin is returned as it is)."""
@@ -179,9 +186,15 @@ def flatten(solid, aspect: float):
 
 
 def cad_shape(index: int, seed: int = 0, kinds: Sequence[str] | None = None,
-              flat: Sequence[float] | None = None) -> tuple[str, np.ndarray, np.ndarray]:
+              flat: Sequence[float] | None = None, rotation: float = 30.0,
+              quarter_turns: bool = False) -> tuple[str, np.ndarray, np.ndarray]:
     """Shape ``index`` of ``seed``: its kind cycles through ``kinds``, its parameters and a random
     rotation come from ``numpy.random.default_rng([seed, index])``.
+
+    rotation: the largest angle, in degrees, of the random rotation about each axis; 0 keeps the part's
+        flat faces on the axis planes, as in most real CAD files (same part either way).
+    quarter_turns: first turn the part by random multiples of 90 degrees about each axis (its own
+        stream), so that an axis-aligned part does not always lie the way its family builds it.
 
     flat: (lo, hi): squash the part along its shortest side to an aspect ratio (shortest / longest
         side) drawn log-uniformly from [lo, hi] (from its own stream, so the part is the one that
@@ -189,7 +202,7 @@ def cad_shape(index: int, seed: int = 0, kinds: Sequence[str] | None = None,
 
     Returns (name, verts (V, 3) float64, faces (F, 3) int64)."""
     kinds = check_kinds(kinds)
-    flat = check_flat(flat)
+    flat, rotation = check_flat(flat), check_rotation(rotation)
     kind = kinds[index % len(kinds)]
     rng = np.random.default_rng([int(seed), int(index)])
     if kind in _BUILDERS:  # an original kind, drawn exactly as before
@@ -201,7 +214,12 @@ def cad_shape(index: int, seed: int = 0, kinds: Sequence[str] | None = None,
     if flat is not None:
         u = np.random.default_rng([int(seed), int(index), 1]).uniform()
         solid = flatten(solid, float(np.exp(np.log(flat[0]) + u * (np.log(flat[1]) - np.log(flat[0])))))
-    solid = solid.rotate([float(x) for x in rng.uniform(-30.0, 30.0, 3)])
+    if quarter_turns:
+        turns = np.random.default_rng([int(seed), int(index), 2]).integers(0, 4, 3)
+        solid = solid.rotate([90.0 * float(k) for k in turns])
+    angles = rng.uniform(-rotation, rotation, 3)  # drawn even for 0: the stream (and so the part) stays
+    if rotation > 0:
+        solid = solid.rotate([float(x) for x in angles])
     mesh = solid.to_mesh()
     verts = np.asarray(mesh.vert_properties, dtype=np.float64)[:, :3]
     faces = np.asarray(mesh.tri_verts, dtype=np.int64)
@@ -222,11 +240,12 @@ def _drop_unused(verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
 
 
 def cad_shapes(num: int, seed: int = 0, kinds: Sequence[str] | None = None,
-               flat: Sequence[float] | None = None) -> list[tuple[str, np.ndarray, np.ndarray]]:
+               flat: Sequence[float] | None = None, rotation: float = 30.0,
+               quarter_turns: bool = False) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """The first ``num`` shapes of ``seed`` (see ``cad_shape``)."""
     if num < 1:
         raise ValueError(f"num_shapes must be >= 1, got {num}")
-    return [cad_shape(i, seed, kinds, flat) for i in range(num)]
+    return [cad_shape(i, seed, kinds, flat, rotation, quarter_turns) for i in range(num)]
 
 
 def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray) -> None:
@@ -239,7 +258,8 @@ def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray) -> None:
 
 
 def write_cad_shapes(folder, num: int, seed: int = 0, kinds: Sequence[str] | None = None,
-                     flat: Sequence[float] | None = None) -> list[Path]:
+                     flat: Sequence[float] | None = None, rotation: float = 30.0,
+                     quarter_turns: bool = False) -> list[Path]:
     """Write the shapes of ``cad_shapes`` as ``folder/<name>.obj`` (existing files are kept: shapes
     are deterministic). Returns the paths."""
     folder = Path(folder)
@@ -250,7 +270,7 @@ def write_cad_shapes(folder, num: int, seed: int = 0, kinds: Sequence[str] | Non
         name = f"{i:04d}_{kinds[i % len(kinds)]}"
         p = folder / f"{name}.obj"
         if not p.exists():
-            _, v, f = cad_shape(i, seed, kinds, flat)
+            _, v, f = cad_shape(i, seed, kinds, flat, rotation, quarter_turns)
             write_obj(p, v, f)
         out.append(p)
     return out

@@ -89,21 +89,25 @@ class ProceduralSource(DataSource):
         num_shapes: how many shapes (None: 16).  seed: their seed.  kinds: shape kinds to cycle through
             (default: all of ``procedural.KINDS``).
         flat: [lo, hi]: the same parts squashed to an aspect ratio in that range (``procedural.flatten``).
+        rotation: the largest random rotation about each axis, in degrees (0: the parts as built, their
+            flat faces on the axis planes).  quarter_turns: turn each part by random multiples of 90
+            degrees first (``procedural.cad_shape``).
     """
 
     DEFAULT_SHAPES = 16
 
     def __init__(self, num_shapes: int | None = DEFAULT_SHAPES, seed: int = 0, kinds: Sequence[str] | None = None,
-                 flat: Sequence[float] | None = None):
-        from topomesh.data.procedural import check_flat, check_kinds
+                 flat: Sequence[float] | None = None, rotation: float = 30.0, quarter_turns: bool = False):
+        from topomesh.data.procedural import check_flat, check_kinds, check_rotation
 
         num_shapes = self.DEFAULT_SHAPES if num_shapes is None else num_shapes
         if num_shapes < 1:
             raise DataSourceError(f"data.source.num_shapes must be >= 1, got {num_shapes}")
         try:
-            self.flat = check_flat(flat)
+            self.flat, self.rotation = check_flat(flat), check_rotation(rotation)
         except ValueError as exc:
-            raise DataSourceError(f"data.source.flat: {exc}") from None
+            raise DataSourceError(f"data.source: {exc}") from None
+        self.quarter_turns = bool(quarter_turns)
         self.num_shapes, self.seed, self.kinds = int(num_shapes), int(seed), check_kinds(kinds)
 
     def mesh_folder(self, cache_dir: Path) -> Path:
@@ -111,22 +115,28 @@ class ProceduralSource(DataSource):
         from topomesh.data.procedural import write_cad_shapes
 
         kinds = hashlib.sha256(json.dumps(self.kinds).encode()).hexdigest()[:8]
-        folder = Path(cache_dir) / "procedural" / f"seed{self.seed}-n{self.num_shapes}-{kinds}{self._flat_tag}"
-        write_cad_shapes(folder, self.num_shapes, self.seed, self.kinds, self.flat)
+        folder = Path(cache_dir) / "procedural" / f"seed{self.seed}-n{self.num_shapes}-{kinds}{self._variant}"
+        write_cad_shapes(folder, self.num_shapes, self.seed, self.kinds, self.flat, self.rotation,
+                         self.quarter_turns)
         return folder
 
     @property
-    def _flat_tag(self) -> str:
-        return "" if self.flat is None else f"-flat{self.flat[0]:g}-{self.flat[1]:g}"
+    def _variant(self) -> str:
+        """The folder names' mark of a non-default ``flat``, ``rotation`` or ``quarter_turns``."""
+        flat = "" if self.flat is None else f"-flat{self.flat[0]:g}-{self.flat[1]:g}"
+        rot = "" if self.rotation == 30.0 else f"-rot{self.rotation:g}"
+        return flat + rot + ("-qt" if self.quarter_turns else "")
 
     def prepared_root(self, settings, cache_dir, *, workers=0, progress=True, select=None) -> Path:
         return prepare_cached(self.mesh_folder(cache_dir), settings, cache_dir,
-                              f"procedural-s{self.seed}-n{self.num_shapes}{self._flat_tag}", workers=workers,
+                              f"procedural-s{self.seed}-n{self.num_shapes}{self._variant}", workers=workers,
                               progress=progress, select=select)
 
     def describe(self) -> str:
         flat = "" if self.flat is None else f", flattened to aspect {self.flat[0]:g}-{self.flat[1]:g}"
-        return f"procedural ({self.num_shapes} shapes, seed {self.seed}{flat})"
+        rot = "" if self.rotation == 30.0 else f", rotated up to {self.rotation:g} degrees"
+        rot += ", quarter-turned" if self.quarter_turns else ""
+        return f"procedural ({self.num_shapes} shapes, seed {self.seed}{flat}{rot})"
 
 
 class MeshFolderSource(DataSource):
