@@ -128,3 +128,36 @@ def test_good_run_writes_a_watertight_mesh_metrics_and_latent(tmp_path, capsys, 
     assert "triangles" in capsys.readouterr().out
     decoded = codec.decode((tmp_path / "box_rec.dmc").read_bytes()).to_mesh(world=True)
     assert decoded.faces.shape[0] == report["faces"]
+
+
+def test_turn_matrix_is_the_rotation_about_x_then_y_then_z():
+    from topomesh.pretrained.reconstruct import turn_matrix
+
+    r = turn_matrix([17.0, 23.0, 11.0])
+    assert np.allclose(r @ r.T, np.eye(3)) and np.isclose(np.linalg.det(r), 1.0)
+    assert np.allclose(r, trimesh.transformations.euler_matrix(*np.radians([17.0, 23.0, 11.0]), "sxyz")[:3, :3])
+    with pytest.raises(ValueError, match="three finite angles"):
+        turn_matrix([1.0, 2.0])
+
+
+def test_turn_reconstructs_in_the_turned_pose_and_writes_the_mesh_back_in_the_input_frame(box, shipped_info):
+    from topomesh.pretrained.reconstruct import reconstruct, turn_matrix
+
+    model = load_autoencoder()[0]
+    res = min(shipped_info.resolutions)
+    rec = reconstruct(box, model, shipped_info, res=res, metrics=True, turn=(30.0, 0.0, 0.0))
+    assert_valid_mesh(rec.verts, rec.faces, watertight=True)
+    # turned back: the output fits the box's own extents (1, 0.7, 0.5) about its centre, not the turned ones
+    ext = (rec.verts.max(0).values - rec.verts.min(0).values).double().numpy()
+    turned = np.abs(turn_matrix((30.0, 0.0, 0.0))) @ np.array([1.0, 0.7, 0.5])  # the turned box's extents
+    assert np.abs(ext - [1.0, 0.7, 0.5]).max() < 0.15 < np.abs(turned - [1.0, 0.7, 0.5]).max()
+    # the grid record and the remeshed input stay in the turned frame, where metrics_remeshed is measured
+    grid = rec.dmc.to_mesh(world=True).verts.double()
+    assert np.abs((grid.max(0).values - grid.min(0).values).numpy() - turned).max() < 0.15
+    # against the input (turned back) as close as against the remeshed input (turned): a wrong way back
+    # would put the box 30 degrees off its input
+    assert abs(rec.metrics["cd"] - rec.metrics_remeshed["cd"]) < 0.005 and rec.metrics["cd"] < 0.05
+
+
+def test_turn_refuses_a_dmc_output(tmp_path, capsys, box):
+    _fails(capsys, [box, tmp_path / "out.dmc", "--turn", "17", "23", "11"], "--turn", "mesh output")

@@ -34,6 +34,10 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--metrics", action="store_true", help="print CD, F1, F1-Sharp and ANC against the input")
     ap.add_argument("--json", action="store_true", help="print the metrics as JSON (implies --metrics)")
     ap.add_argument("--latent", metavar="FILE", help="save the sparse latent here (torch.save of plain tensors)")
+    ap.add_argument("--turn", type=float, nargs=3, metavar=("X", "Y", "Z"), default=None,
+                    help="reconstruct the input turned by these angles (degrees about x, y, z) and turn the mesh "
+                         "back; the shipped weights score flat faces on the axis planes far better this way, "
+                         "e.g. --turn 17 23 11 (mesh outputs only)")
     return ap.parse_args(argv)
 
 
@@ -82,6 +86,9 @@ def main(argv=None) -> int:
         return _fail(f"--res must be a power of two, got {args.res}")
     if args.samples is not None and args.samples < 1:
         return _fail(f"--samples must be a positive integer, got {args.samples}")
+    if args.turn is not None and Path(args.output).suffix.lower() == ".dmc":
+        return _fail("--turn writes a mesh turned back into the input's frame, which is not on a grid: "
+                     "use a mesh output (.obj, .ply, ...) or leave --turn out for a .dmc record")
     try:
         dev = torch.device(args.device)
     except RuntimeError:
@@ -91,7 +98,8 @@ def main(argv=None) -> int:
     try:
         model, info = load_model(args.ckpt, args.config, args.device)
         res = info.check_res(args.res)
-        rec = reconstruct(src, model, info, res=res, device=args.device, metrics=want_metrics, samples=args.samples)
+        rec = reconstruct(src, model, info, res=res, device=args.device, metrics=want_metrics, samples=args.samples,
+                          turn=args.turn)
     except MeshInputError as exc:
         return _fail(f"bad input: {exc}")
     except (WeightsError, RunConfigError) as exc:
@@ -112,7 +120,7 @@ def main(argv=None) -> int:
                "samples": rec.encoder_points, "device": str(args.device),
                "verts": int(rec.verts.shape[0]), "faces": int(rec.faces.shape[0]),
                "latent_voxels": int(rec.latent_coords.shape[0]), "open_edges": rec.open_edges,
-               "added_voxels": rec.added_voxels, "seconds": rec.timings}
+               "added_voxels": rec.added_voxels, "turn": args.turn, "seconds": rec.timings}
     if args.json:
         print(json.dumps({**summary, "metrics": rec.metrics, "metrics_remeshed": rec.metrics_remeshed,
                           "remesh_fidelity": rec.remesh_fidelity, **({"latent": args.latent} if args.latent else {})},

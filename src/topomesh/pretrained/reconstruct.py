@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import tempfile
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
@@ -146,9 +147,32 @@ def _sync(device: torch.device) -> None:
         torch.cuda.synchronize(device)
 
 
+def turn_matrix(degrees: Sequence[float]) -> np.ndarray:
+    """(3, 3) rotation by ``degrees`` about x, then y, then z (float64)."""
+    if len(degrees) != 3 or not all(np.isfinite(float(d)) for d in degrees):
+        raise ValueError(f"turn must be three finite angles in degrees (about x, y, z), got {list(degrees)}")
+    cx, cy, cz = np.cos(np.radians(np.asarray(degrees, dtype=np.float64)))
+    sx, sy, sz = np.sin(np.radians(np.asarray(degrees, dtype=np.float64)))
+    rx = np.array([[1, 0, 0], [0, cx, -sx], [0, sx, cx]])
+    ry = np.array([[cy, 0, sy], [0, 1, 0], [-sy, 0, cy]])
+    rz = np.array([[cz, -sz, 0], [sz, cz, 0], [0, 0, 1]])
+    return rz @ ry @ rx
+
+
+def _turned_input(verts: np.ndarray, faces: np.ndarray, rot: np.ndarray, folder: Path) -> tuple[Path, np.ndarray]:
+    """The input turned by ``rot`` about its bounding-box centre, as a PLY file in ``folder``, and that centre."""
+    import trimesh
+
+    centre = 0.5 * (verts.min(0) + verts.max(0))
+    path = folder / "turned.ply"
+    trimesh.Trimesh((verts - centre) @ rot.T + centre, faces, process=False).export(str(path))
+    return path, centre
+
+
 @torch.no_grad()
 def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None = None, device=None,
-                metrics: bool = False, close: bool = True, samples: int | None = None) -> Reconstruction:
+                metrics: bool = False, close: bool = True, samples: int | None = None,
+                turn: Sequence[float] | None = None) -> Reconstruction:
     """Reconstruct the mesh file ``path`` through ``model`` (module docstring).
 
     Args:
@@ -159,6 +183,10 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
             output is watertight; False keeps the decoder's mesh as it is.
         samples: surface samples the encoder reads (default: ``default_samples``, the training count,
             scaled up on grids finer than the weights' ``data.samples_res``).
+        turn: (x, y, z) degrees: reconstruct the input turned by this rotation about its bounding-box
+            centre and turn the output mesh back (``verts``; ``dmc``, ``remeshed`` and the latent stay on
+            the turned grid). For weights trained only on turned parts (the shipped ones), which score
+            flat faces on the axis planes, as most CAD files have them, much lower (docs/results.md).
     Raises:
         MeshInputError for an unusable mesh; ValueError for a bad res or device. A network that decodes
         no surface gives an empty mesh (``Reconstruction.is_empty``), not an error.
@@ -171,7 +199,13 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
     model.encoder.check_res(res)
     t0 = time.perf_counter()
     in_verts, in_faces = load_mesh(path)  # a clear MeshInputError before anything heavy
-    sample, rec = prepare_input(path, info, res, dev, samples)
+    rot = None if turn is None else turn_matrix(turn)
+    if rot is None:
+        sample, rec = prepare_input(path, info, res, dev, samples)
+    else:
+        with tempfile.TemporaryDirectory(prefix="topomesh-turn-") as tmp:
+            turned, centre = _turned_input(np.asarray(in_verts, dtype=np.float64), np.asarray(in_faces), rot, Path(tmp))
+            sample, rec = prepare_input(turned, info, res, dev, samples)
     t1 = time.perf_counter()
     batch = collate_meshes([sample]).to(dev)
     was_training = model.training
@@ -188,7 +222,9 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
     dmc = replace(record, origin=gt.origin, voxel_size=gt.voxel_size).to("cpu")
     t3 = time.perf_counter()
     mesh = dmc.to_mesh()  # may be empty (an untrained network): metrics then give their worst values
-    verts = gt.to_world(mesh.verts.double()).float()
+    verts_grid = gt.to_world(mesh.verts.double())  # the remeshed input's frame (turned, with ``turn``)
+    verts = verts_grid.float() if rot is None else \
+        ((verts_grid - torch.from_numpy(centre)) @ torch.from_numpy(rot) + torch.from_numpy(centre)).float()
     faces = mesh.faces
     z = out.latent.z
     result = Reconstruction(verts=verts, faces=faces, dmc=dmc, remeshed=gt, latent_coords=z.coords[:, 1:].cpu(),
@@ -201,7 +237,7 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
                      torch.from_numpy(np.asarray(in_faces, dtype=np.int64)), settings)
         result.metrics = {k: float(v) for k, v in m.items()}
         gm = gt.to_mesh(world=True)
-        m = evaluate(verts.double(), faces, gm.verts.double().cpu(), gm.faces.cpu(), settings)
+        m = evaluate(verts_grid.cpu(), faces, gm.verts.double().cpu(), gm.faces.cpu(), settings)
         result.metrics_remeshed = {k: float(v) for k, v in m.items()}
     t4 = time.perf_counter()
     result.timings = {"prepare": t1 - t0, "network": t2 - t1, "close": t3 - t2, "metrics": t4 - t3,
