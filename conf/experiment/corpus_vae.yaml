@@ -20,6 +20,27 @@ data:
   prepare_workers: 8
   num_workers: 6       # loader processes decode items beside the training step
   pin_memory: true
+  source:
+    sources:  # besides the default corpus' turned parts: parts with their flat faces on the axis planes, as
+      cad_aligned:  # most real CAD files lie, and thin plates (docs/results.md, "Flat faces on the axis planes")
+        weight: 1.0
+        source:
+          _target_: topomesh.data.sources.ProceduralSource
+          num_shapes: 1000
+          seed: 11
+          kinds: null
+          rotation: 0.0
+          quarter_turns: true
+      cad_flat_aligned:
+        weight: 1.0
+        source:
+          _target_: topomesh.data.sources.ProceduralSource
+          num_shapes: 500
+          seed: 12
+          kinds: null
+          flat: [0.02, 0.15]
+          rotation: 0.0
+          quarter_turns: true
 
 model:
   optimizer:

@@ -21,6 +21,8 @@ data:
       pybullet:
         source:
           limit: 200
+      cad_aligned: null       # the corpus the shipped CPU model trained on (no axis-aligned parts)
+      cad_flat_aligned: null
 
 trainer:
   max_steps: 2600
