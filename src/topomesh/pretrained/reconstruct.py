@@ -52,7 +52,7 @@ class Reconstruction:
     Attributes:
         verts: (V, 3) float32 in the input's coordinates.  faces: (F, 3) int64, outward oriented.
         dmc: the decoded DMC record, holes closed (grid units + world transform; ``topomesh.codec.encode``
-            stores it); ``verts`` and ``faces`` are its mesh.
+            stores it); ``verts`` and ``faces`` are its mesh (turned back, where ``reconstruct`` had a ``turn``).
         remeshed: the remeshed input record the encoder saw (the training GT of such a shape).
         latent_coords: (N, 3) int64 latent voxels in [0, latent_res).  latent_feats: (N, C) latent means.
         latent_res: resolution of the latent grid.  res: resolution of the input and output grids.
