@@ -17,7 +17,10 @@ class label, read back from an item's name with ``family_of``.
 
 ``flat`` covers what the families rarely make: parts much thinner than they are wide. Their shortest side
 is at least a third of their longest for 95 % of the items, while a third of the shared real meshes
-(trays, plates, lattices) are under a tenth.
+(trays, plates, lattices) are under a tenth. Every part is turned by up to 30 degrees about each axis;
+``rotation=0`` (with ``quarter_turns``) keeps its flat faces on the axis planes, as most CAD files lie:
+
+    cad_shapes(8, seed=0, rotation=0.0, quarter_turns=True)
 """
 
 from __future__ import annotations
@@ -191,14 +194,13 @@ def cad_shape(index: int, seed: int = 0, kinds: Sequence[str] | None = None,
     """Shape ``index`` of ``seed``: its kind cycles through ``kinds``, its parameters and a random
     rotation come from ``numpy.random.default_rng([seed, index])``.
 
-    rotation: the largest angle, in degrees, of the random rotation about each axis; 0 keeps the part's
-        flat faces on the axis planes, as in most real CAD files (same part either way).
-    quarter_turns: first turn the part by random multiples of 90 degrees about each axis (its own
-        stream), so that an axis-aligned part does not always lie the way its family builds it.
-
     flat: (lo, hi): squash the part along its shortest side to an aspect ratio (shortest / longest
         side) drawn log-uniformly from [lo, hi] (from its own stream, so the part is the one that
         ``flat=None`` gives, squashed); its family label stays.
+    quarter_turns: then turn the part by random multiples of 90 degrees about each axis (its own
+        stream), so that an axis-aligned part does not always lie the way its family builds it.
+    rotation: the largest angle, in degrees, of the final random rotation about each axis; 0 keeps the
+        part's flat faces on the axis planes, as in most real CAD files (same part either way).
 
     Returns (name, verts (V, 3) float64, faces (F, 3) int64)."""
     kinds = check_kinds(kinds)
