@@ -6,7 +6,9 @@ file or a Lightning checkpoint of a training run (its model settings are read fr
 .stl / .off / .glb / .gltf gets the mesh in the input's coordinates, .dmc the decoded DMC record.
 ``--metrics`` prints CD, F1, F1-Sharp and ANC against the input (and against the remeshed input, the
 network's own error), ``--json`` prints them as one JSON object; ``--latent FILE`` saves the sparse
-latent (coords + mean features). Bad input exits with status 2 and one line on stderr.
+latent (coords + mean features). ``--turn X Y Z`` reconstructs the input turned by those angles and
+writes the mesh turned back (the latent and the remeshed-input metrics stay in the turned frame; a .dmc
+output refuses it). Bad input exits with status 2 and one line on stderr.
 """
 
 from __future__ import annotations
