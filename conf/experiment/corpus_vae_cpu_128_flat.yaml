@@ -8,6 +8,8 @@
 # the latent space (and the generators trained on it) is kept.
 #   python scripts/prepare_corpus.py --res 128 64 32 --experiment corpus_vae_cpu_128_flat   # optional
 #   python train.py experiment=corpus_vae_cpu_128_flat
+# Measured (300 steps, 28 min on two threads): no gain on those plates (5 hard shared meshes F1 0.458 ->
+# 0.439). Thinness was not the cause; the pose was (corpus_vae_cpu_128_aligned, docs/results.md).
 defaults:
   - corpus_vae_cpu_128
 
