@@ -9,6 +9,8 @@
 # latent head stay frozen, so the latent space (and the generators trained on it) is kept.
 #   python scripts/prepare_corpus.py --res 128 64 32 --experiment corpus_vae_cpu_128_aligned   # optional
 #   python train.py experiment=corpus_vae_cpu_128_aligned
+# Measured (300 steps, 30 min on two threads), not shipped: parts as built F1 0.560 -> 0.634 at 128^3,
+# shared meshes 0.701 -> 0.710; the decoder alone closes a fifth of the gap to the turned pose (0.92).
 defaults:
   - corpus_vae_cpu_128
 
