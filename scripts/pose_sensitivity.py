@@ -20,9 +20,7 @@ import math
 import tempfile
 from pathlib import Path
 
-import numpy as np
 import torch
-import trimesh
 from tqdm import tqdm
 
 from topomesh.metrics import MetricSettings, evaluate
@@ -34,20 +32,13 @@ ROOT = Path(__file__).resolve().parents[1]
 KEYS = ("f1", "f1_sharp", "anc", "cd")
 
 
-def turned_copy(path: Path, degrees: tuple[float, float, float], folder: Path) -> Path:
-    """``path``'s mesh rotated by ``degrees`` about x, y, z (in that order), written as PLY in ``folder``."""
-    mesh = trimesh.load(path, force="mesh", process=False)
-    mesh.apply_transform(trimesh.transformations.euler_matrix(*np.radians(degrees)))
-    out = folder / f"{path.stem}_turned.ply"
-    mesh.export(out)
-    return out
-
-
-def score(path: Path, model, info, res: int) -> dict:
-    """``eval.py``'s scores of one reconstruction: the decoder's open mesh against the remeshed input."""
-    r = reconstruct(path, model, info, res=res, close=False)
-    gt = r.remeshed.to_mesh(world=True)
-    m = evaluate(r.verts.double(), r.faces, gt.verts.double().cpu(), gt.faces.cpu(), MetricSettings(**info.metrics))
+def score(path: Path, model, info, res: int, turn=None) -> dict:
+    """``eval.py``'s scores of one reconstruction (turned by ``turn`` degrees, as ``topomesh-reconstruct
+    --turn`` does): the decoder's open mesh against the remeshed input, both on the (turned) grid."""
+    r = reconstruct(path, model, info, res=res, close=False, turn=turn)
+    pred, gt = r.dmc.to_mesh(world=True), r.remeshed.to_mesh(world=True)
+    m = evaluate(pred.verts.double().cpu(), pred.faces.cpu(), gt.verts.double().cpu(), gt.faces.cpu(),
+                 MetricSettings(**info.metrics))
     return {k: float(m[k]) for k in KEYS}
 
 
@@ -88,14 +79,13 @@ def main() -> None:
                 files.append(tmp / f"{name}.obj")
         if not files:
             raise SystemExit("pose_sensitivity: no meshes to score")
-        turned = {p: turned_copy(p, tuple(a.turn), tmp) for p in files}
         results = []
         for w in a.weights:
             model, info = load_autoencoder(w)
             rows = []
             for p in tqdm(files, desc=f"{Path(w).name if w else 'shipped'} at {a.res}^3", unit="mesh"):
                 rows.append({"mesh": p.name, "as_lying": score(p, model, info, a.res),
-                             "turned": score(turned[p], model, info, a.res)})
+                             "turned": score(p, model, info, a.res, a.turn)})
             means = {pose: {k: mean([r[pose] for r in rows], k) for k in KEYS} for pose in ("as_lying", "turned")}
             results.append({"weights": str(w or "shipped"), "rows": rows, "means": means})
     print(f"\nF1 at {a.res}^3 as the mesh lies / turned by {tuple(a.turn)} degrees")
