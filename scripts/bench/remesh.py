@@ -99,13 +99,14 @@ def mesh_checks(v: torch.Tensor, f: torch.Tensor) -> dict:
     return {"watertight": bool(st.watertight), "edge_manifold": bool(st.edge_manifold), "faces": int(f.shape[0])}
 
 
-def measure(name, method, v_in, f_in, ov, of, dt, voxel, settings, tau_vox) -> dict:
+def measure(name, method, v_in, f_in, ov, of, dt, voxel, settings, tau_vox, device="cpu") -> dict:
+    """``device`` runs the self-intersection kernel (a GPU machine may have no warp CPU compiler)."""
     m = evaluate(ov, of, v_in, f_in, settings)
     g = grid_sharp_f1(ov, of, v_in, f_in, voxel, tau_vox=tau_vox)
     return {"mesh": name, "method": method, "time_s": dt, **mesh_checks(ov, of),
             "cd": m["cd"], "cd_l2": m["cd_l2"], "f1": m["f1"], "anc": m["anc"], "f1_sharp": m["f1_sharp"],
             "f1_sharp_vox": g["f1_sharp_vox"], "precision_sharp_vox": g["precision_sharp_vox"],
-            "recall_sharp_vox": g["recall_sharp_vox"], "selfint_frac": self_intersection_fraction(ov, of),
+            "recall_sharp_vox": g["recall_sharp_vox"], "selfint_frac": self_intersection_fraction(ov.to(device), of.to(device)),
             "voxel": voxel}
 
 
@@ -314,7 +315,8 @@ def main(argv=None) -> None:
                         tqdm.write(f"{name} res {res} {method}: skipped: {exc}")
                         continue
                 row = {"res": res, "device": "cpu" if method == "mesh2sdf" else args.device,
-                       **measure(name, method, vt, ft, ov, of, dt, voxel, settings, args.tau_vox),
+                       **measure(name, method, vt, ft, ov, of, dt, voxel, settings, args.tau_vox,
+                                  "cpu" if method == "mesh2sdf" else args.device),
                        **{f"t_{k}": times.get(k, 0.0) for k in STAGES},
                        "flipped": stats.get("flipped", 0), "crossings_midpoint": stats.get("crossings_midpoint", 0)}
                 rows.append(row)

@@ -274,7 +274,7 @@ def worker(a) -> dict:
     batches = make_batches(a, cfg, batch_size)
     if a.preload:
         batches = [b.to(dev) for b in batches]
-    elif dev.type == "cuda" and a.pin:
+    elif dev.type == "cuda" and a.pin and hasattr(batches[0], "pin_memory"):  # a baseline checkout may predate it
         batches = [b.pin_memory() for b in batches]
 
     def step(i, counter=None):

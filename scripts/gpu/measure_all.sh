@@ -8,22 +8,33 @@
 # then the open issues' GPU measurements by priority, each only if its time cap still fits BUDGET
 # seconds: training-step throughput (16), generation timing (19), 128^3 / 256^3 preparation (16),
 # the 1024^3 remesh table (17). Everything lands in $OUT (job.log says what ran and its exit status).
-# Usage: BUDGET=300 OUT=$OUT bash scripts/gpu/measure_all.sh
+# Usage: BUDGET=300 OUT=$OUT [STEPS="train gen prep remesh"] bash scripts/gpu/measure_all.sh (STEPS picks the
+# parts; a second call on the warm machine skips the installs)
 T0=$(date +%s)
 B=${BUDGET:-300}
 el() { echo $(( $(date +%s) - T0 )); }
 log() { echo "[$(el)s] $*" | tee -a $OUT/job.log; }
 fits() { [ $(( $(el) + $1 )) -le $B ]; }
-mkdir -p /root/site; tar -xJf .gpu-c/site.tar.xz -C /root/site; mv /root/gpu/warp.so /root/site/warp/bin/
-cp -r .gpu-meshes/meshes /root/meshes
+ST=" ${STEPS:-train gen prep remesh} "
+want() { [[ $ST == *" $1 "* ]]; }
+[ -f /root/site/warp/bin/warp.so ] || { mkdir -p /root/site; tar -xJf .gpu-c/site.tar.xz -C /root/site; mv /root/gpu/warp.so /root/site/warp/bin/; }
+# the procedural CAD parts need manifold3d and the records zstandard, which the machine lacks: their wheels
+# (zips) travel in .gpu-c
+for w in manifold3d zstandard; do
+  ls .gpu-c/$w-*.whl >/dev/null 2>&1 && [ ! -d /root/site/$w ] && python3 -m zipfile -e .gpu-c/$w-*.whl /root/site
+done
+[ -d /root/meshes ] || cp -r .gpu-meshes/meshes /root/meshes
 [ -d /root/base/src ] || { mkdir -p /root/base && tar -xJf .gpu-snap/base.tar.xz -C /root/base; }
 [ -d /root/pb ] || { mkdir -p /root/pb && tar -xJf .gpu-pb/objs.tar.xz -C /root/pb; }
 export PYTHONPATH=/root/site:$PWD/src TOPOMESH_PYBULLET_OBJECTS=/root/pb TOPOMESH_MESHES=/root/meshes TOPOMESH_CACHE_DIR=/root/cache PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total --format=csv > $OUT/gpu.txt
 log setup done
-fits 120 && { timeout 120 python3 scripts/bench/train.py --device cuda --res 128 --configs baseline today new new_fp32 --baseline-src /root/base --steps 10 --warmup 3 --out $OUT/train_h100_128.json > $OUT/train_bench.log 2>&1; log train bench rc=$?; }
-for i in 1 2; do fits 35 && { timeout 35 python3 -m topomesh.cli.generate /root/gen$i --num 64 --device cuda --no-render > $OUT/generate_$i.log 2>&1; log generate $i rc=$?; }; done
-cp /root/gen2/*.json $OUT/ 2>/dev/null
-fits 60 && { timeout 60 python3 scripts/prepare_corpus.py --res 128 256 --device cuda --workers 14 --override data.source.sources.cad.source.num_shapes=60 data.source.sources.pybullet.source.limit=30 data.source.sources.shared=null --out $OUT/prepare_128_256.json > $OUT/prepare_128_256.log 2>&1; log prepare 128 256 rc=$?; }
-fits 90 && { timeout 90 python3 scripts/bench/remesh.py --device cuda --res 1024 --mesh-dir /root/meshes --meshes fandisk.obj featuretype.stl plate_holes.stl --l2 --repeats 1 --no-mesh2sdf --out $OUT --name remesh_cuda_1024 --dihedral $OUT/dihedral_1024.png > $OUT/remesh_1024.log 2>&1; log remesh1024 rc=$?; }
+want train && fits 150 && { timeout 150 python3 scripts/bench/train.py --device cuda --res 128 --configs baseline today new new_fp32 --baseline-src /root/base --steps 10 --warmup 3 --out $OUT/train_h100_128.json > $OUT/train_bench.log 2>&1; log train bench rc=$?; }
+# the first run pays for CUDA's start and warp's kernel builds; the timed runs follow, at 32^3 and 64^3
+if want gen; then
+  fits 90 && { timeout 90 python3 -m topomesh.cli.generate /root/gen_warm --num 8 --device cuda --no-render > $OUT/generate_warm.log 2>&1; log generate warm rc=$?; }
+  for r in 32 64; do fits 150 && { timeout 150 python3 -m topomesh.cli.generate /root/gen$r --res $r --num 64 --device cuda --no-render > $OUT/generate_$r.log 2>&1; log generate $r rc=$?; cp /root/gen$r/samples.json $OUT/generate_$r.json 2>/dev/null; }; done
+fi
+want prep && fits 120 && { timeout 120 python3 scripts/prepare_corpus.py --res 128 256 --device cuda --workers 14 --override data.source.sources.cad.source.num_shapes=60 data.source.sources.pybullet.source.limit=30 data.source.sources.shared=null --out $OUT/prepare_128_256.json > $OUT/prepare_128_256.log 2>&1; log prepare 128 256 rc=$?; }
+want remesh && fits 300 && { timeout 300 python3 scripts/bench/remesh.py --device cuda --res 1024 --mesh-dir /root/meshes --meshes fandisk.obj featuretype.stl plate_holes.stl --l2 --repeats 1 --no-mesh2sdf --out $OUT --name remesh_cuda_1024 --dihedral $OUT/dihedral_1024.png > $OUT/remesh_1024.log 2>&1; log remesh1024 rc=$?; }
 log end
