@@ -22,6 +22,7 @@ from topomesh.generation.weights import (
     check_vae,
     load_generator,
     read_generator,
+    record_decoder,
     save_generator,
 )
 from topomesh.pretrained import DEFAULT_WEIGHTS, WeightsError, load_autoencoder
@@ -106,6 +107,38 @@ def test_another_vae_is_refused_and_a_decoder_only_fine_tune_accepted(tmp_path):
         with pytest.raises(ValueError, match=rf"trained on the latents of VAE {vae_digest(vae)[:12]} \(vae\.pt\), "
                                              r"but other\.pt has latent sha256"):
             check_vae(info, _nudged(vae, part), "other.pt")
+
+
+def test_a_generator_file_with_decoder_sha256_also_accepts_an_encoder_only_fine_tune(tmp_path):
+    vae, _ = load_autoencoder()
+    ident = vae_identity(vae, "runs/vae.pt")
+    save_generator(tmp_path / "g.pt", small_generator(), {k: ident[k] for k in ("state_sha256", "latent_sha256",
+                                                                                 "decoder_sha256")} | {"file": "vae.pt"})
+    _, info = load_generator(tmp_path / "g.pt")
+    for part in ("encoder", "latent", "decoder"):  # one side changed: the other still matches
+        check_vae(info, _nudged(vae, part), "finetuned.pt")
+    both = _nudged(_nudged(vae, "encoder"), "decoder")
+    with pytest.raises(ValueError, match=r"but other\.pt has latent sha256 \w{12}, not \w{12}, and decoder sha256"):
+        check_vae(info, both, "other.pt")
+
+
+def test_record_decoder_adds_the_decoder_to_an_older_file(tmp_path):
+    vae, _ = load_autoencoder()
+    ident = vae_identity(vae, "runs/vae.pt")
+    gen = small_generator()
+    save_generator(tmp_path / "g.pt", gen, {"state_sha256": ident["state_sha256"],
+                                            "latent_sha256": ident["latent_sha256"], "file": "vae.pt"})
+    encoder_tuned = _nudged(vae, "encoder")
+    with pytest.raises(ValueError, match="latent sha256"):
+        check_vae(load_generator(tmp_path / "g.pt")[1], encoder_tuned, "finetuned.pt")
+    with pytest.raises(ValueError, match="was not trained on the latents of this VAE"):
+        record_decoder(tmp_path / "g.pt", encoder_tuned)
+    record_decoder(tmp_path / "g.pt", vae)
+    loaded, info = load_generator(tmp_path / "g.pt")
+    assert info.decoder_sha256 == ident["decoder_sha256"]
+    check_vae(info, encoder_tuned, "finetuned.pt")
+    for k, t in gen.state_dict().items():  # the weights untouched
+        assert torch.equal(loaded.state_dict()[k], t), k
 
 
 def test_a_generator_file_without_latent_sha256_accepts_only_the_exact_vae(tmp_path):

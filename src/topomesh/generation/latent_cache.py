@@ -59,6 +59,7 @@ class EncodeSettings:
 
 
 LATENT_SIDE = ("encoder.", "latent.")  # the state entries that make the latents
+DECODER_SIDE = ("decoder.",)  # the state entries that turn a latent into a mesh
 
 
 def _digest(vae: MeshAutoencoder, prefixes: tuple[str, ...] = ("",)) -> str:
@@ -79,20 +80,38 @@ def latent_space_digest(vae: MeshAutoencoder) -> str:
     return _digest(vae, LATENT_SIDE)
 
 
+def decoder_digest(vae: MeshAutoencoder) -> str:
+    """sha256 of the decoder's state only: what turns a generator's sampled latents into meshes. An
+    encoder-only fine-tune (``model.frozen=[decoder]``) keeps it, so a generator's samples decode to the
+    same meshes through the result."""
+    return _digest(vae, DECODER_SIDE)
+
+
 def vae_identity(vae: MeshAutoencoder, path) -> dict:
-    """{"path", "state_sha256", "latent_sha256"}: which VAE made a generator's latents."""
-    return {"path": str(path), "state_sha256": vae_digest(vae), "latent_sha256": latent_space_digest(vae)}
+    """{"path", "state_sha256", "latent_sha256", "decoder_sha256"}: which VAE made a generator's latents."""
+    return {"path": str(path), "state_sha256": vae_digest(vae), "latent_sha256": latent_space_digest(vae),
+            "decoder_sha256": decoder_digest(vae)}
 
 
 def latent_space_mismatch(identity: Mapping, vae: MeshAutoencoder) -> str | None:
-    """None if ``vae`` makes the latents of the VAE ``identity`` names (``vae_identity``; a
-    generator's ``config["vae"]``), else the short sha256 that differs. Identities with a
-    ``latent_sha256`` match on it; older ones only on the whole state."""
-    key, what, digest = (("latent_sha256", "latent", latent_space_digest) if identity.get("latent_sha256")
-                         else ("state_sha256", "state", vae_digest))
-    want = str(identity.get(key) or "")
-    got = digest(vae)
-    return None if not want or got == want else f"{what} sha256 {got[:12]}, not {want[:12]}"
+    """None if ``vae`` fits the latents of the VAE ``identity`` names (``vae_identity``; a generator's
+    ``config["vae"]``), else the short sha256s that differ. With a ``latent_sha256`` it fits if it makes
+    those latents (the same latent side: the VAE itself or a decoder-only fine-tune) or, where the
+    identity has a ``decoder_sha256``, if it decodes them as that VAE does (the same decoder: an
+    encoder-only fine-tune). Older identities match only on the whole state."""
+    if not identity.get("latent_sha256"):
+        want, got = str(identity.get("state_sha256") or ""), vae_digest(vae)
+        return None if not want or got == want else f"state sha256 {got[:12]}, not {want[:12]}"
+    want, got = str(identity["latent_sha256"]), latent_space_digest(vae)
+    if got == want:
+        return None
+    bad = f"latent sha256 {got[:12]}, not {want[:12]}"
+    if identity.get("decoder_sha256"):
+        want_dec, got_dec = str(identity["decoder_sha256"]), decoder_digest(vae)
+        if got_dec == want_dec:
+            return None
+        bad += f", and decoder sha256 {got_dec[:12]}, not {want_dec[:12]}"
+    return bad
 
 
 def item_label(record: dict) -> str | None:

@@ -217,8 +217,9 @@ class LatentFlowModule(L.LightningModule):
             spec["res"], spec["latent_res"] = self._trained_res
         vae = {"state_sha256": str(self.vae_identity.get("state_sha256", "")),
                "file": Path(str(self.vae_identity.get("path", ""))).name}
-        if self.vae_identity.get("latent_sha256"):
-            vae["latent_sha256"] = str(self.vae_identity["latent_sha256"])
+        for key in ("latent_sha256", "decoder_sha256"):
+            if self.vae_identity.get(key):
+                vae[key] = str(self.vae_identity[key])
         return {"generator": spec, "vae": vae}
 
     def on_save_checkpoint(self, checkpoint: dict) -> None:

@@ -46,9 +46,12 @@ def model_card(info: GeneratorInfo, size: int | None = None) -> str:
             "guidance through the extra 'no class' label", "",
             "## VAE", "",
             f"Samples the latent space of the Topo-VAE with state sha256 `{info.vae_sha256}` "
-            f"(file `{info.vae_file}`)" + (f", latent side (encoder and latent head) sha256 `{info.latent_sha256}`; "
-                                           "`topomesh-generate` accepts that VAE and decoder-only fine-tunes of it "
-                                           "and refuses any other." if info.latent_sha256 else
+            f"(file `{info.vae_file}`)" + (f", latent side (encoder and latent head) sha256 `{info.latent_sha256}`"
+                                           + (f", decoder sha256 `{info.decoder_sha256}`; `topomesh-generate` accepts "
+                                              "a VAE with either half (that VAE, a decoder-only or an encoder-only "
+                                              "fine-tune of it) and refuses any other." if info.decoder_sha256 else
+                                              "; `topomesh-generate` accepts that VAE and decoder-only fine-tunes "
+                                              "of it and refuses any other.") if info.latent_sha256 else
                                            "; `topomesh-generate` refuses another VAE."), ""]
     train = dict(p.get("training", {}))
     if train:

@@ -7,13 +7,15 @@ checksum and plain-value helpers it uses).
      "state_dict": {name: tensor},        # LatentGenerator.state_dict()
      "state_sha256": hex,                 # corruption check
      "config": {"generator": LatentGenerator.spec(),           # networks, classes, latent statistics
-                "vae": {"state_sha256": hex, "latent_sha256": hex, "file": name}},  # the VAE whose latents it learnt
+                "vae": {"state_sha256": hex, "latent_sha256": hex,                   # the VAE whose latents it learnt
+                        "decoder_sha256": hex, "file": name}},                     # (decoder_sha256: newer files)
      "provenance": {...}}
 
 The generator samples latents of one VAE: ``config["vae"]["state_sha256"]`` is that VAE's
-``latent_cache.vae_digest`` and ``latent_sha256`` its ``latent_space_digest`` (encoder and latent head).
-``check_vae`` refuses a VAE of another latent space; a decoder-only fine-tune of that VAE passes.
-Files without ``latent_sha256`` accept only the exact VAE.
+``latent_cache.vae_digest``, ``latent_sha256`` its ``latent_space_digest`` (encoder and latent head) and
+``decoder_sha256`` its ``decoder_digest``. ``check_vae`` passes a VAE with the same latent side (a
+decoder-only fine-tune of that VAE) or the same decoder (an encoder-only fine-tune: the sampled latents
+decode to the same meshes) and refuses any other. Files without ``latent_sha256`` accept only the exact VAE.
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from pathlib import Path
 import torch
 
 from topomesh.generation.generator import LatentGenerator, build_generator
-from topomesh.generation.latent_cache import latent_space_mismatch
+from topomesh.generation.latent_cache import decoder_digest, latent_space_digest, latent_space_mismatch
 from topomesh.pretrained.spec import SpecError, check_plain
 from topomesh.pretrained.weights import (
     WeightsError,
@@ -81,6 +83,10 @@ class GeneratorInfo:
     @property
     def latent_sha256(self) -> str:
         return str(self.config["vae"].get("latent_sha256", ""))
+
+    @property
+    def decoder_sha256(self) -> str:
+        return str(self.config["vae"].get("decoder_sha256", ""))
 
     @property
     def vae_file(self) -> str:
@@ -216,6 +222,26 @@ def generator_state(path) -> tuple[dict[str, torch.Tensor], dict]:
         obj = _checked_generator(obj, p)
         config, state = obj["config"], obj["state_dict"]
     return {k: v.float() if v.is_floating_point() else v for k, v in state.items()}, config
+
+
+def record_decoder(path, vae) -> int:
+    """Record ``vae``'s decoder (``latent_cache.decoder_digest``) in the generator file ``path`` as the one
+    its samples decode through, so that encoder-only fine-tunes of ``vae`` pass ``check_vae`` too. For
+    files written before the decoder was recorded; ``vae`` must have the latent side the generator was
+    trained on (ValueError otherwise). Rewrites the file atomically; returns the bytes written."""
+    p = Path(path)
+    obj = read_generator(p)
+    ident = obj["config"]["vae"]
+    got = latent_space_digest(vae)
+    if not ident.get("latent_sha256") or got != ident["latent_sha256"]:
+        raise ValueError(f"{p.name} was not trained on the latents of this VAE (latent sha256 {got[:12]}, "
+                         f"not {str(ident.get('latent_sha256') or '(unrecorded)')[:12]}): its decoder is not "
+                         "the generator's to record")
+    ident["decoder_sha256"] = decoder_digest(vae)
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    atomic_write(p, buf.getvalue())
+    return len(buf.getvalue())
 
 
 def check_vae(info: GeneratorInfo, vae, vae_path) -> None:

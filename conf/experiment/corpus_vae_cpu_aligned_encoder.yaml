@@ -1,0 +1,28 @@
+# @package _global_
+# The shipped CPU Topo-VAE with its decoder frozen and its encoder and latent head fine-tuned on the corpus
+# plus the axis-aligned parts of corpus_vae_cpu_128_aligned (400 as built, 200 thin plates, each turned by
+# random quarter turns). The decoder-only fine-tune on that data closed only a fifth of the gap between
+# flat faces on the axis planes and turned ones, and GT-guided pruning closes only part of it: the latent
+# misplaces such a face, so the encoder has to learn the pose. The decoder stays as shipped, so the
+# generators, which sample latents and decode them, produce the same meshes.
+#   python scripts/prepare_corpus.py --res 128 64 32 --experiment corpus_vae_cpu_aligned_encoder   # optional
+#   python train.py experiment=corpus_vae_cpu_aligned_encoder
+defaults:
+  - corpus_vae_cpu_128_aligned
+
+task_name: corpus_vae_cpu_aligned_encoder
+
+data:
+  res: 64
+
+model:
+  frozen: [decoder]
+
+trainer:
+  max_steps: 400
+
+callbacks:
+  progressive_resolution:  # the encoder has no resolution of its own (voxel-local coordinates), so 64^3
+    stages: [[0, 64]]      # teaches it most cheaply; every 4th step at 128^3 and 32^3 in turn
+    replay: [128, 32]
+    replay_every: 4
