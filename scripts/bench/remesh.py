@@ -106,7 +106,8 @@ def measure(name, method, v_in, f_in, ov, of, dt, voxel, settings, tau_vox, devi
     return {"mesh": name, "method": method, "time_s": dt, **mesh_checks(ov, of),
             "cd": m["cd"], "cd_l2": m["cd_l2"], "f1": m["f1"], "anc": m["anc"], "f1_sharp": m["f1_sharp"],
             "f1_sharp_vox": g["f1_sharp_vox"], "precision_sharp_vox": g["precision_sharp_vox"],
-            "recall_sharp_vox": g["recall_sharp_vox"], "selfint_frac": self_intersection_fraction(ov.to(device), of.to(device)),
+            "recall_sharp_vox": g["recall_sharp_vox"],
+            "selfint_frac": self_intersection_fraction(ov.to(device), of.to(device)),
             "voxel": voxel}
 
 

@@ -112,8 +112,8 @@ def test_another_vae_is_refused_and_a_decoder_only_fine_tune_accepted(tmp_path):
 def test_a_generator_file_with_decoder_sha256_also_accepts_an_encoder_only_fine_tune(tmp_path):
     vae, _ = load_autoencoder()
     ident = vae_identity(vae, "runs/vae.pt")
-    save_generator(tmp_path / "g.pt", small_generator(), {k: ident[k] for k in ("state_sha256", "latent_sha256",
-                                                                                 "decoder_sha256")} | {"file": "vae.pt"})
+    keys = ("state_sha256", "latent_sha256", "decoder_sha256")
+    save_generator(tmp_path / "g.pt", small_generator(), {k: ident[k] for k in keys} | {"file": "vae.pt"})
     _, info = load_generator(tmp_path / "g.pt")
     for part in ("encoder", "latent", "decoder"):  # one side changed: the other still matches
         check_vae(info, _nudged(vae, part), "finetuned.pt")
