@@ -7,6 +7,8 @@
 # generators, which sample latents and decode them, produce the same meshes.
 #   python scripts/prepare_corpus.py --res 128 64 32 --experiment corpus_vae_cpu_aligned_encoder   # optional
 #   python train.py experiment=corpus_vae_cpu_aligned_encoder
+# 400 steps took 18 min on two threads and are the shipped topovae.pt (stage 4): held-out F1 at 128^3 on
+# the shared meshes 0.701 -> 0.745, on all 65 held-out items 0.837 -> 0.855 (docs/results.md).
 defaults:
   - corpus_vae_cpu_128_aligned
 

@@ -3,10 +3,11 @@
 # call 1 (carry .gpu-a): mkdir -p /root/gpu && cp .gpu-a/* /root/gpu/
 # call 2 (carry .gpu-b): cat /root/gpu/warp.so.xz.00 .gpu-b/warp.so.xz.01 | xz -d > /root/gpu/warp.so
 # call 3 (carry .gpu-c (warp's site-packages), .gpu-meshes (the three sharp CAD meshes), .gpu-pb and
-# .gpu-snap (the baseline checkout)): this script. .gpu-c also holds the wheels of manifold3d and zstandard
-# for the machine's Python 3.12, which it lacks (pip download manifold3d zstandard --no-deps
-# --python-version 312 --platform manylinux2014_x86_64 --platform manylinux_2_28_x86_64 --only-binary=:all: -d .gpu-c). It installs warp, the baseline checkout (in
-# /root/base) and the pybullet objects (in /root/pb),
+# .gpu-snap (the baseline checkout)): this script. .gpu-c also holds the wheels of manifold3d and
+# zstandard for the machine's Python 3.12, which it lacks:
+#   pip download manifold3d zstandard --no-deps --python-version 312 --platform manylinux2014_x86_64 \
+#     --platform manylinux_2_28_x86_64 --only-binary=:all: -d .gpu-c
+# It installs warp, the baseline checkout (in /root/base) and the pybullet objects (in /root/pb),
 # then the open issues' GPU measurements by priority, each only if its time cap still fits BUDGET
 # seconds: training-step throughput (16), generation timing (19), 128^3 / 256^3 preparation (16),
 # the 1024^3 remesh table (17). Everything lands in $OUT (job.log says what ran and its exit status).

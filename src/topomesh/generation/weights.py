@@ -245,7 +245,8 @@ def record_decoder(path, vae) -> int:
 
 
 def check_vae(info: GeneratorInfo, vae, vae_path) -> None:
-    """ValueError unless the VAE model ``vae`` makes the latents the generator was trained on (module docstring)."""
+    """ValueError unless the VAE model ``vae`` fits the latents the generator was trained on: the same latent
+    side or the same decoder (module docstring)."""
     bad = latent_space_mismatch(info.config["vae"], vae)
     if bad:
         raise ValueError(f"the generator {info.path.name} was trained on the latents of VAE "
