@@ -169,6 +169,9 @@ def check_flat(flat: Sequence[float] | None) -> tuple[float, float] | None:
     return lo, hi
 
 
+DEFAULT_ROTATION = 30.0  # degrees: the largest random turn of a part about each axis
+
+
 def check_rotation(rotation: float) -> float:
     """``rotation`` as a float angle in [0, 180] degrees."""
     if not 0.0 <= float(rotation) <= 180.0:
@@ -189,7 +192,7 @@ def flatten(solid, aspect: float):
 
 
 def cad_shape(index: int, seed: int = 0, kinds: Sequence[str] | None = None,
-              flat: Sequence[float] | None = None, rotation: float = 30.0,
+              flat: Sequence[float] | None = None, rotation: float = DEFAULT_ROTATION,
               quarter_turns: bool = False) -> tuple[str, np.ndarray, np.ndarray]:
     """Shape ``index`` of ``seed``: its kind cycles through ``kinds``, its parameters and a random
     rotation come from ``numpy.random.default_rng([seed, index])``.
@@ -242,7 +245,7 @@ def _drop_unused(verts: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.n
 
 
 def cad_shapes(num: int, seed: int = 0, kinds: Sequence[str] | None = None,
-               flat: Sequence[float] | None = None, rotation: float = 30.0,
+               flat: Sequence[float] | None = None, rotation: float = DEFAULT_ROTATION,
                quarter_turns: bool = False) -> list[tuple[str, np.ndarray, np.ndarray]]:
     """The first ``num`` shapes of ``seed`` (see ``cad_shape``)."""
     if num < 1:
@@ -260,7 +263,7 @@ def write_obj(path: Path, verts: np.ndarray, faces: np.ndarray) -> None:
 
 
 def write_cad_shapes(folder, num: int, seed: int = 0, kinds: Sequence[str] | None = None,
-                     flat: Sequence[float] | None = None, rotation: float = 30.0,
+                     flat: Sequence[float] | None = None, rotation: float = DEFAULT_ROTATION,
                      quarter_turns: bool = False) -> list[Path]:
     """Write the shapes of ``cad_shapes`` as ``folder/<name>.obj`` (existing files are kept: shapes
     are deterministic). Returns the paths."""

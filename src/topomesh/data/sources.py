@@ -22,6 +22,7 @@ from pathlib import Path
 
 from topomesh.data import manifest as mf
 from topomesh.data.prepare import PrepareSettings, mesh_files, prepare_dataset
+from topomesh.data.procedural import DEFAULT_ROTATION
 from topomesh.remesh.io import MESH_SUFFIXES
 from topomesh.utils.files import sha256_file
 
@@ -97,7 +98,7 @@ class ProceduralSource(DataSource):
     DEFAULT_SHAPES = 16
 
     def __init__(self, num_shapes: int | None = DEFAULT_SHAPES, seed: int = 0, kinds: Sequence[str] | None = None,
-                 flat: Sequence[float] | None = None, rotation: float = 30.0, quarter_turns: bool = False):
+                 flat: Sequence[float] | None = None, rotation: float = DEFAULT_ROTATION, quarter_turns: bool = False):
         from topomesh.data.procedural import check_flat, check_kinds, check_rotation
 
         num_shapes = self.DEFAULT_SHAPES if num_shapes is None else num_shapes
@@ -124,7 +125,7 @@ class ProceduralSource(DataSource):
     def _variant(self) -> str:
         """The folder names' mark of a non-default ``flat``, ``rotation`` or ``quarter_turns``."""
         flat = "" if self.flat is None else f"-flat{self.flat[0]:g}-{self.flat[1]:g}"
-        rot = "" if self.rotation == 30.0 else f"-rot{self.rotation:g}"
+        rot = "" if self.rotation == DEFAULT_ROTATION else f"-rot{self.rotation:g}"
         return flat + rot + ("-qt" if self.quarter_turns else "")
 
     def prepared_root(self, settings, cache_dir, *, workers=0, progress=True, select=None) -> Path:
@@ -134,7 +135,7 @@ class ProceduralSource(DataSource):
 
     def describe(self) -> str:
         flat = "" if self.flat is None else f", flattened to aspect {self.flat[0]:g}-{self.flat[1]:g}"
-        rot = "" if self.rotation == 30.0 else f", rotated up to {self.rotation:g} degrees"
+        rot = "" if self.rotation == DEFAULT_ROTATION else f", rotated up to {self.rotation:g} degrees"
         rot += ", quarter-turned" if self.quarter_turns else ""
         return f"procedural ({self.num_shapes} shapes, seed {self.seed}{flat}{rot})"
 

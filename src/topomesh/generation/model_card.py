@@ -26,6 +26,18 @@ def _fmt(v) -> str:
     return "—" if v is None else str(v)
 
 
+def _vae_rule(info: GeneratorInfo) -> str:
+    """The rest of the VAE sentence: the halves recorded and which VAEs ``check_vae`` accepts."""
+    if not info.latent_sha256:
+        return "; `topomesh-generate` refuses another VAE."
+    latent = f", latent side (encoder and latent head) sha256 `{info.latent_sha256}`"
+    if not info.decoder_sha256:
+        return latent + ("; `topomesh-generate` accepts that VAE and decoder-only fine-tunes of it and refuses "
+                         "any other.")
+    return (latent + f", decoder sha256 `{info.decoder_sha256}`; `topomesh-generate` accepts a VAE with either "
+            "half (that VAE, a decoder-only or an encoder-only fine-tune of it) and refuses any other.")
+
+
 def model_card(info: GeneratorInfo, size: int | None = None) -> str:
     """Markdown model card of the generator ``info`` describes (``size``: the file's bytes)."""
     p, g = info.provenance, info.config["generator"]
@@ -46,13 +58,7 @@ def model_card(info: GeneratorInfo, size: int | None = None) -> str:
             "guidance through the extra 'no class' label", "",
             "## VAE", "",
             f"Samples the latent space of the Topo-VAE with state sha256 `{info.vae_sha256}` "
-            f"(file `{info.vae_file}`)" + (f", latent side (encoder and latent head) sha256 `{info.latent_sha256}`"
-                                           + (f", decoder sha256 `{info.decoder_sha256}`; `topomesh-generate` accepts "
-                                              "a VAE with either half (that VAE, a decoder-only or an encoder-only "
-                                              "fine-tune of it) and refuses any other." if info.decoder_sha256 else
-                                              "; `topomesh-generate` accepts that VAE and decoder-only fine-tunes "
-                                              "of it and refuses any other.") if info.latent_sha256 else
-                                           "; `topomesh-generate` refuses another VAE."), ""]
+            f"(file `{info.vae_file}`){_vae_rule(info)}", ""]
     train = dict(p.get("training", {}))
     if train:
         out += ["## Training", ""]

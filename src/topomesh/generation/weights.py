@@ -20,7 +20,6 @@ decode to the same meshes) and refuses any other. Files without ``latent_sha256`
 
 from __future__ import annotations
 
-import io
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,8 +36,8 @@ from topomesh.pretrained.weights import (
     resolve_device,
     state_digest,
     torch_load_safe,
+    write_payload,
 )
-from topomesh.utils.files import atomic_write
 
 FORMAT = "topomesh.generation.weights"
 FORMAT_VERSION = 1
@@ -128,10 +127,7 @@ def save_generator(path, generator: LatentGenerator, vae: Mapping, provenance: M
         state[k] = t.half() if fp16 and t.is_floating_point() else t
     payload = {"format": FORMAT, "format_version": FORMAT_VERSION, "dtype": "float16" if fp16 else "float32",
                "state_dict": state, "state_sha256": state_digest(state), "config": config, "provenance": provenance}
-    buf = io.BytesIO()
-    torch.save(payload, buf)
-    atomic_write(Path(path), buf.getvalue())
-    return len(buf.getvalue())
+    return write_payload(path, payload)
 
 
 def read_generator(path) -> dict:
@@ -238,10 +234,7 @@ def record_decoder(path, vae) -> int:
                          f"not {str(ident.get('latent_sha256') or '(unrecorded)')[:12]}): its decoder is not "
                          "the generator's to record")
     ident["decoder_sha256"] = decoder_digest(vae)
-    buf = io.BytesIO()
-    torch.save(obj, buf)
-    atomic_write(p, buf.getvalue())
-    return len(buf.getvalue())
+    return write_payload(p, obj)
 
 
 def check_vae(info: GeneratorInfo, vae, vae_path) -> None:

@@ -34,7 +34,7 @@ from topomesh.models.autoencoder import MeshAutoencoder
 from topomesh.models.decoder.output import DecodedShape
 from topomesh.models.sparse.tensor import SparseVoxelTensor
 from topomesh.pretrained.closing import close_decoded
-from topomesh.pretrained.weights import WeightsInfo, resolve_device, torch_load_safe
+from topomesh.pretrained.weights import WeightsInfo, resolve_device, torch_load_safe, write_payload
 from topomesh.remesh.errors import MeshInputError
 from topomesh.remesh.io import MESH_SUFFIXES, load_mesh
 from topomesh.remesh.pipeline import Remesher
@@ -273,15 +273,10 @@ def write_mesh(path, rec: Reconstruction) -> None:
 def save_latent(path, rec: Reconstruction) -> int:
     """Save the sparse latent with ``torch.save`` of plain tensors: coords (N, 3) int64, feats (N, C)
     float32 (the latent means), the latent and output resolutions and the world transform. Returns bytes."""
-    import io
-
     payload = {"format": LATENT_FORMAT, "coords": rec.latent_coords.clone(), "feats": rec.latent_feats.clone(),
                "latent_res": int(rec.latent_res), "res": int(rec.res),
                "origin": [float(x) for x in rec.dmc.origin], "voxel_size": float(rec.dmc.voxel_size)}
-    buf = io.BytesIO()
-    torch.save(payload, buf)
-    atomic_write(Path(path), buf.getvalue())
-    return buf.tell()
+    return write_payload(path, payload)
 
 
 def load_latent(path) -> dict:

@@ -113,7 +113,8 @@ def _payload(state: dict, config: dict, provenance: dict, dtype: str) -> dict:
             "state_sha256": state_digest(state), "config": config, "provenance": provenance}
 
 
-def _write(path: Path, payload: dict) -> int:
+def write_payload(path, payload: dict) -> int:
+    """``torch.save`` of ``payload`` to ``path``, atomically; returns the bytes written."""
     buf = io.BytesIO()
     torch.save(payload, buf)
     data = buf.getvalue()
@@ -131,7 +132,7 @@ def save_weights(path, model: MeshAutoencoder, config: Mapping, provenance: Mapp
         check_plain(provenance, "provenance")
     except SpecError as exc:
         raise WeightsError(f"cannot save {path}: {exc}") from exc
-    return _write(Path(path), _payload(_stored_state(model, fp16), config, provenance,
+    return write_payload(Path(path), _payload(_stored_state(model, fp16), config, provenance,
                                        "float16" if fp16 else "float32"))
 
 
@@ -322,7 +323,7 @@ def update_provenance(path, changes: Mapping) -> int:
         check_plain(prov, "provenance")
     except SpecError as exc:
         raise WeightsError(f"cannot update {path}: {exc}") from exc
-    return _write(Path(path), _payload(obj["state_dict"], obj["config"], prov, obj["dtype"]))
+    return write_payload(Path(path), _payload(obj["state_dict"], obj["config"], prov, obj["dtype"]))
 
 
 def update_data_settings(path, changes: Mapping) -> int:
@@ -335,4 +336,4 @@ def update_data_settings(path, changes: Mapping) -> int:
         check_config(config)
     except SpecError as exc:
         raise WeightsError(f"cannot update {path}: {exc}") from exc
-    return _write(Path(path), _payload(obj["state_dict"], config, obj.get("provenance", {}), obj["dtype"]))
+    return write_payload(Path(path), _payload(obj["state_dict"], config, obj.get("provenance", {}), obj["dtype"]))
