@@ -100,22 +100,35 @@ def mesh_checks(v: torch.Tensor, f: torch.Tensor) -> dict:
 
 
 def measure(name, method, v_in, f_in, ov, of, dt, voxel, settings, tau_vox, device="cpu") -> dict:
-    """``device`` runs the self-intersection kernel (a GPU machine may have no warp CPU compiler)."""
+    """The metrics of one output, computed on ``device`` (at 1024^3 the CPU takes minutes per mesh, and a GPU
+    machine may have no warp CPU compiler for the self-intersection kernel)."""
+    v_in, f_in, ov, of = (t.to(device) for t in (v_in, f_in, ov, of))
     m = evaluate(ov, of, v_in, f_in, settings)
     g = grid_sharp_f1(ov, of, v_in, f_in, voxel, tau_vox=tau_vox)
-    return {"mesh": name, "method": method, "time_s": dt, **mesh_checks(ov, of),
+    return {"mesh": name, "method": method, "time_s": dt, **mesh_checks(ov.cpu(), of.cpu()),
             "cd": m["cd"], "cd_l2": m["cd_l2"], "f1": m["f1"], "anc": m["anc"], "f1_sharp": m["f1_sharp"],
             "f1_sharp_vox": g["f1_sharp_vox"], "precision_sharp_vox": g["precision_sharp_vox"],
             "recall_sharp_vox": g["recall_sharp_vox"],
-            "selfint_frac": self_intersection_fraction(ov.to(device), of.to(device)),
+            "selfint_frac": self_intersection_fraction(ov, of),
             "voxel": voxel}
 
 
-def length_weighted_angles(v: torch.Tensor, f: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
-    ea = edge_angles(v.double(), f.long())
+def append_row(path: Path, row: dict) -> None:
+    """Append one row to the CSV at ``path``, with the header first if the file is new."""
+    new = not path.exists()
+    with path.open("a", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=list(row))
+        if new:
+            wr.writeheader()
+        wr.writerow(row)
+
+
+def length_weighted_angles(v: torch.Tensor, f: torch.Tensor, device="cpu") -> tuple[np.ndarray, np.ndarray]:
+    """(E,) dihedral angles of the interior edges and (E,) their lengths, computed on ``device``."""
+    ea = edge_angles(v.to(device, torch.float64), f.to(device, torch.long))
     two = ea.face_count == 2
     e = ea.edges[two]
-    return ea.angles[two].numpy(), (ea.verts[e[:, 0]] - ea.verts[e[:, 1]]).norm(dim=1).numpy()
+    return ea.angles[two].cpu().numpy(), (ea.verts[e[:, 0]] - ea.verts[e[:, 1]]).norm(dim=1).cpu().numpy()
 
 
 def dihedral_plot(path: Path, per_mesh: dict[str, dict[str, tuple]], res: int) -> None:
@@ -266,6 +279,7 @@ def main(argv=None) -> None:
     ap.add_argument("--tau-vox", type=float, default=0.5, help="grid-scale sharp F1 tolerance in voxels")
     ap.add_argument("--repeats", type=int, default=1, help="runs of each of our methods (best time kept)")
     ap.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    ap.add_argument("--metrics-device", default=None, help="where the metrics run (default: --device)")
     ap.add_argument("--out", type=Path, default=REPO / "bench" / "results")
     ap.add_argument("--name", default=None, help="output file stem (default remesh_<device>)")
     ap.add_argument("--table", type=Path, default=None, help="write the Markdown table here")
@@ -286,6 +300,11 @@ def main(argv=None) -> None:
     dev_name = torch.cuda.get_device_name(args.device) if args.device.startswith("cuda") else (
         platform.processor() or platform.machine())
     settings = MetricSettings(points=args.points, tau=args.tau)
+    metrics_device = args.metrics_device or args.device
+    args.out.mkdir(parents=True, exist_ok=True)
+    stem = args.name or f"remesh_{args.device.replace(':', '')}"
+    csv_path = args.out / f"{stem}.csv"
+    csv_path.unlink(missing_ok=True)
 
     w0 = load_mesh(args.mesh_dir / args.meshes[0])
     for m in methods:  # warm-up: load / compile the warp modules
@@ -316,24 +335,17 @@ def main(argv=None) -> None:
                         tqdm.write(f"{name} res {res} {method}: skipped: {exc}")
                         continue
                 row = {"res": res, "device": "cpu" if method == "mesh2sdf" else args.device,
-                       **measure(name, method, vt, ft, ov, of, dt, voxel, settings, args.tau_vox,
-                                  "cpu" if method == "mesh2sdf" else args.device),
+                       **measure(name, method, vt, ft, ov, of, dt, voxel, settings, args.tau_vox, metrics_device),
                        **{f"t_{k}": times.get(k, 0.0) for k in STAGES},
                        "flipped": stats.get("flipped", 0), "crossings_midpoint": stats.get("crossings_midpoint", 0)}
                 rows.append(row)
+                append_row(csv_path, row)  # each row as it comes: a run cut short keeps what it measured
                 if name in SHARP_MESHES and res == resolutions[0]:
-                    angles[name][method] = length_weighted_angles(ov, of)
+                    angles[name][method] = length_weighted_angles(ov, of, metrics_device)
                 tqdm.write(f"{name} res {res} {method}: {dt:.2f} s, CD-L2 {row['cd_l2'] * 1e5:.3f}e-5, "
                            f"sharp F1 {row['f1_sharp_vox']:.3f}, self-int {row['selfint_frac'] * 100:.4f} %, "
                            f"watertight {row['watertight']}")
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    stem = args.name or f"remesh_{args.device.replace(':', '')}"
-    csv_path = args.out / f"{stem}.csv"
-    with csv_path.open("w", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        wr.writeheader()
-        wr.writerows(rows)
     summary = {"device": args.device, "device_name": dev_name, "eps": args.eps, "res": resolutions,
                "points": args.points, "tau": args.tau, "tau_vox": args.tau_vox, "closed_meshes": sorted(closed),
                "skipped": skipped, **summarize([r for r in rows if r["res"] == resolutions[0]], methods, closed)}

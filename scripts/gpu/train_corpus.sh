@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# One time-limited GPU job of the shipped Topo-VAE's training (experiment=corpus_vae), resumable:
+# One time-limited GPU job of the shipped Topo-VAE's training (experiment=corpus_vae, or EXPERIMENT), resumable:
 # prepares the corpus resolutions not prepared yet, then trains until MAX_TIME from RUN/checkpoints/last.ckpt
 # if there is one (or from RESUME_CKPT, a checkpoint carried from an earlier machine). Run it again with
 # the same RUN to continue; the curriculum, the LR schedule and the data order continue where they stopped.
@@ -12,6 +12,7 @@ run=${1:?usage: train_corpus.sh RUN MAX_TIME PREPARE_RES [overrides...]}
 max_time=${2:?}
 prep_res=${3:-}
 shift 3
+exp=${EXPERIMENT:-corpus_vae}
 here=$(cd "$(dirname "$0")/../.." && pwd)
 mkdir -p "$run/checkpoints"
 if [ -n "${RESUME_CKPT:-}" ] && [ ! -f "$run/checkpoints/last.ckpt" ]; then
@@ -20,11 +21,11 @@ fi
 if [ -n "$prep_res" ]; then
   # shellcheck disable=SC2086
   python3 "$here/scripts/prepare_corpus.py" --res $prep_res --device cuda --workers "${PREP_WORKERS:-12}" \
-    --out "$run/prepare.json" --experiment corpus_vae --override "$@"
+    --out "$run/prepare.json" --experiment "$exp" --override "$@"
 fi
 resume=()
 [ -f "$run/checkpoints/last.ckpt" ] && resume=(ckpt_path=last)
-python3 "$here/train.py" experiment=corpus_vae trainer=gpu remesher.device=cuda "hydra.run.dir=$run" \
+python3 "$here/train.py" "experiment=$exp" trainer=gpu remesher.device=cuda "hydra.run.dir=$run" \
   "+trainer.max_time=$max_time" "${resume[@]}" "$@"
 if [ -n "${OUT:-}" ]; then
   ck="$run/checkpoints/last.ckpt"
