@@ -47,11 +47,16 @@ class EdgeStats:
 
 
 def edge_stats(faces: torch.Tensor) -> EdgeStats:
-    """Edge statistics of a triangle mesh, faces (F, 3)."""
-    directed = torch.cat((faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]))  # (3F, 2)
-    und, counts = torch.unique(directed.sort(dim=1).values, dim=0, return_counts=True)
-    n_directed = torch.unique(directed, dim=0).shape[0]
-    return EdgeStats(und, counts, n_directed == directed.shape[0])
+    """Edge statistics of a triangle mesh, faces (F, 3). Vertex pairs are sorted as int64 keys
+    ``a * V + b`` (a 1-D sort, the same order as ``torch.unique(pairs, dim=0)``, whose row-wise sort is
+    about 10x slower: 70 s for a 5 M-face mesh; ``scripts/bench/edge_stats.py``)."""
+    directed = torch.cat((faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]])).long()  # (3F, 2)
+    n = int(directed.max()) + 1 if directed.numel() else 1
+    lo, hi = directed.min(dim=1).values, directed.max(dim=1).values
+    keys, counts = torch.unique(lo * n + hi, return_counts=True)
+    n_directed = torch.unique(directed[:, 0] * n + directed[:, 1]).numel()
+    edges = torch.stack((keys // n, keys % n), dim=1).to(faces.dtype)
+    return EdgeStats(edges, counts, n_directed == directed.shape[0])
 
 
 def euler_characteristic(num_verts: int, faces: torch.Tensor) -> int:
