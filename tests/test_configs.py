@@ -146,7 +146,8 @@ def test_trainer_options_instantiate(tmp_path, trainer):
         assert t.world_size == 1
 
 
-GPU_EXPERIMENTS = {"overfit", "corpus_vae"}  # paper-scale runs (Table 3, the shipped model); the others: CPU
+# paper-scale runs (Table 3, the shipped model, its GPU fine-tune) and their resolution; the others: CPU
+GPU_EXPERIMENTS = {"overfit": 128, "corpus_vae": 32, "corpus_vae_gpu_aligned_encoder": 64}
 # an hour or minutes a variant
 LONG_CPU_EXPERIMENTS = {"corpus_vae_cpu", "corpus_vae_cpu_finetune", "corpus_vae_cpu_64", "corpus_vae_cpu_128",
                         "ablation_cpu", "ablation_cpu_64"}
@@ -167,7 +168,7 @@ def test_experiments_compose_and_instantiate(tmp_path, request, experiment):
     cfg = compose_cfg("train", tmp_path, [f"experiment={experiment}", *extra])
     check_config(cfg)
     if experiment in GPU_EXPERIMENTS:
-        assert cfg.trainer.accelerator == "auto" and cfg.data.res == (128 if experiment == "overfit" else 32)
+        assert cfg.trainer.accelerator == "auto" and cfg.data.res == GPU_EXPERIMENTS[experiment]
     else:
         assert cfg.trainer.accelerator == "cpu" and (cfg.trainer.max_steps <= 500 or experiment in LONG_CPU_EXPERIMENTS)
     model = hydra.utils.instantiate(cfg.model)

@@ -24,7 +24,8 @@ trainer:
   max_steps: 400
 
 callbacks:
-  progressive_resolution:  # the encoder has no resolution of its own (voxel-local coordinates), so 64^3
-    stages: [[0, 64]]      # teaches it most cheaply; every 4th step at 128^3 and 32^3 in turn
+  progressive_resolution:  # 64^3 teaches the encoder most cheaply, but it needs the other grids too: at
+    stages: [[0, 64]]      # 64^3 alone it forgets 128^3 (stage 5, docs/results.md); every 4th step at
+                           # 128^3 and 32^3 in turn
     replay: [128, 32]
     replay_every: 4
