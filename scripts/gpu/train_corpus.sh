@@ -7,6 +7,8 @@
 #   e.g. bash scripts/gpu/train_corpus.sh /root/runs/vae 00:00:06:00 "32 64" data.source.sources.shared=null
 # Writes RUN/prepare.json (meshes/s per source and resolution); OUT (if set) gets last.ckpt (split into
 # 15 MB parts when larger), the CSV metrics and the prepare figures.
+# MAX_TIME (DD:HH:MM:SS) counts the run's whole training time: a resumed run restores the time it has
+# trained, so a second job of 5 more minutes after 8:30 passes 00:00:13:30, not 00:00:05:00.
 set -euo pipefail
 run=${1:?usage: train_corpus.sh RUN MAX_TIME PREPARE_RES [overrides...]}
 max_time=${2:?}
