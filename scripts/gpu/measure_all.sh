@@ -39,5 +39,5 @@ if want gen; then
   for r in 32 64; do fits 150 && { timeout 150 python3 -m topomesh.cli.generate /root/gen$r --res $r --num 64 --device cuda --no-render > $OUT/generate_$r.log 2>&1; log generate $r rc=$?; cp /root/gen$r/samples.json $OUT/generate_$r.json 2>/dev/null; }; done
 fi
 want prep && fits 120 && { timeout 120 python3 scripts/prepare_corpus.py --res 128 256 --device cuda --workers 14 --override data.source.sources.cad.source.num_shapes=60 data.source.sources.pybullet.source.limit=30 data.source.sources.shared=null --out $OUT/prepare_128_256.json > $OUT/prepare_128_256.log 2>&1; log prepare 128 256 rc=$?; }
-want remesh && fits 300 && { timeout 300 python3 scripts/bench/remesh.py --device cuda --res 1024 --mesh-dir /root/meshes --meshes fandisk.obj featuretype.stl plate_holes.stl --l2 --repeats 1 --no-mesh2sdf --out $OUT --name remesh_cuda_1024 --dihedral $OUT/dihedral_1024.png > $OUT/remesh_1024.log 2>&1; log remesh1024 rc=$?; }
+want remesh && fits 300 && { timeout 300 python3 scripts/bench/remesh.py --device cuda --res 1024 --mesh-dir /root/meshes --meshes fandisk.obj featuretype.stl plate_holes.stl --l2 --repeats 1 --no-mesh2sdf --threads 8 --out $OUT --name remesh_cuda_1024 --dihedral $OUT/dihedral_1024.png > $OUT/remesh_1024.log 2>&1; log remesh1024 rc=$?; }
 log end
