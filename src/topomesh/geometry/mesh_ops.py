@@ -49,7 +49,7 @@ class EdgeStats:
 def edge_stats(faces: torch.Tensor) -> EdgeStats:
     """Edge statistics of a triangle mesh, faces (F, 3). Vertex pairs are sorted as int64 keys
     ``a * V + b`` (a 1-D sort, the same order as ``torch.unique(pairs, dim=0)``, whose row-wise sort is
-    about 10x slower: 70 s for a 5 M-face mesh; ``scripts/bench/edge_stats.py``)."""
+    about 60x slower on a CPU: 12.5 s against 0.2 s for 1.3 M faces; ``scripts/bench/edge_stats.py``)."""
     directed = torch.cat((faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]])).long()  # (3F, 2)
     n = int(directed.max()) + 1 if directed.numel() else 1
     lo, hi = directed.min(dim=1).values, directed.max(dim=1).values
