@@ -105,7 +105,7 @@ def measure(name, method, v_in, f_in, ov, of, dt, voxel, settings, tau_vox, devi
     v_in, f_in, ov, of = (t.to(device) for t in (v_in, f_in, ov, of))
     m = evaluate(ov, of, v_in, f_in, settings)
     g = grid_sharp_f1(ov, of, v_in, f_in, voxel, tau_vox=tau_vox)
-    return {"mesh": name, "method": method, "time_s": dt, **mesh_checks(ov.cpu(), of.cpu()),
+    return {"mesh": name, "method": method, "time_s": dt, **mesh_checks(ov, of),
             "cd": m["cd"], "cd_l2": m["cd_l2"], "f1": m["f1"], "anc": m["anc"], "f1_sharp": m["f1_sharp"],
             "f1_sharp_vox": g["f1_sharp_vox"], "precision_sharp_vox": g["precision_sharp_vox"],
             "recall_sharp_vox": g["recall_sharp_vox"],
@@ -314,11 +314,12 @@ def main(argv=None) -> None:
     rows, angles, closed, skipped = [], {}, set(), []
     for name in tqdm(args.meshes, desc="meshes"):
         v, f = load_mesh(args.mesh_dir / name)
-        vt, ft = torch.as_tensor(v, dtype=torch.float64), torch.as_tensor(f, dtype=torch.long)
+        vt = torch.as_tensor(v, dtype=torch.float64, device=metrics_device)
+        ft = torch.as_tensor(f, dtype=torch.long, device=metrics_device)
         if trimesh.Trimesh(v, f).is_watertight:
             closed.add(name)
         if name in SHARP_MESHES:
-            angles[name] = {"input": length_weighted_angles(vt, ft)}
+            angles[name] = {"input": length_weighted_angles(vt, ft, metrics_device)}
         for res in resolutions:
             for method in methods:
                 if method == "mesh2sdf":
@@ -334,6 +335,7 @@ def main(argv=None) -> None:
                         skipped.append({"mesh": name, "res": res, "method": method, "reason": str(exc)})
                         tqdm.write(f"{name} res {res} {method}: skipped: {exc}")
                         continue
+                ov, of = ov.to(metrics_device), of.to(metrics_device)  # once, for the metrics and the angles
                 row = {"res": res, "device": "cpu" if method == "mesh2sdf" else args.device,
                        **measure(name, method, vt, ft, ov, of, dt, voxel, settings, args.tau_vox, metrics_device),
                        **{f"t_{k}": times.get(k, 0.0) for k in STAGES},
