@@ -56,7 +56,7 @@ METHODS = ("envelope_linf", "true_linf", "envelope_l2", "true_l2", "mesh2sdf")
 LABEL = {"envelope_linf": "Topo-Remesh L∞, envelope (today)", "true_linf": "Topo-Remesh L∞, true surface",
          "envelope_l2": "Topo-Remesh L2, envelope", "true_l2": "Topo-Remesh L2, true surface",
          "mesh2sdf": "Mesh2SDF"}
-STAGES = ["prepare", "normalise", "bvh", "voxelise", "band", "distance", "flood_fill", "true_surface", "cells",
+STAGES = ["prepare", "normalise", "bvh", "voxelise", "band", "distance", "flood_fill", "solid", "true_surface", "cells",
           "crossings", "qef", "split"]
 SHARP_MESHES = ("fandisk.obj", "featuretype.stl", "plate_holes.stl")  # the sharp-F1 targets
 

@@ -15,7 +15,8 @@ Stages (each a pure function of its inputs; heavy ones are warp kernels on the c
                parts and the insides of soups and open shells) (``bitgrid.flood_fill``).
 8. true surface  (``surface="true"``, the default, and an input with a closed part) blocked corners
                outside the closed part, where it is thick and the gap is wide, move outside, regrown
-               from the flood fill's outside (``solid``, ``true_surface``).
+               from the flood fill's outside (``solid``, ``true_surface``; its laps: ``solid``, the
+               closed part's structures, then ``true_surface``, the classification and regrowth).
 9. cells       surface voxels: the voxels around blocked corners whose corners disagree.
 10. crossings  D = eps on each sign-changing edge by regula falsi, with normals; on the input's
                surface (ray hits) for edges from a corner inside it (``dual``).
@@ -227,13 +228,14 @@ def _remesh(verts, faces, res: int, distance: str, eps: float, dev: str, verbose
     clock.lap("flood_fill")
 
     solid = build_solid(mesh, gverts) if true_surface else None
+    open_field = None
+    if solid is not None and not bool(mesh.closed.all()):
+        open_mesh = submesh(mesh, ~mesh.closed)
+        open_field = build_field(open_mesh, frame.to_grid(open_mesh.verts), distance, eps)
+    clock.lap("solid")
     true_stats: dict[str, int] = {}
     inside_words = None
     if solid is not None:
-        open_field = None
-        if not bool(mesh.closed.all()):
-            open_mesh = submesh(mesh, ~mesh.closed)
-            open_field = build_field(open_mesh, frame.to_grid(open_mesh.verts), distance, eps)
         occ_true = true_occupancy(layout, band[is_blocked], reach_words, solid, open_field, eps)
         reach_words, inside_words, true_stats = occ_true.reach, occ_true.inside, occ_true.stats
     clock.lap("true_surface")
