@@ -29,7 +29,7 @@ test: true
 # hydra.run.dir=<the interrupted run's folder>)
 ckpt_path: null
 init_weights: null   # start the network from a weights file, a run's checkpoint, "shipped" or (generators) "shipped64" (fine-tuning; a new run)
-init_new: []         # generators: modules the init_weights file lacks, kept fresh (e.g. [structure.refine])
+init_new: []         # generators: modules kept fresh, not loaded from init_weights (e.g. [structure.refine], [structure])
 # multi-resolution test after the final one: null, a list (e.g. [32, 64, 128]) or "trained" (every stage
 # of callbacks.progressive_resolution); metrics test_res<r>/*, meshes under <run>/test_res<r>
 eval_resolutions: null

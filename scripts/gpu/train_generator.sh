@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# One time-limited GPU job of the latent generator's training (experiment=generator_corpus), resumable:
+# One time-limited GPU job of the latent generator's training (experiment=generator_corpus, or EXPERIMENT), resumable:
 # encodes the corpus with the VAE once (latent cache under paths.cache_dir, resumable), then trains until
 # MAX_TIME from RUN/checkpoints/last.ckpt if there is one. Run it again with the same RUN to continue;
 # once trainer.max_steps is reached a run only restores the weights, tests and exports. Every run ends
@@ -15,5 +15,6 @@ here=$(cd "$(dirname "$0")/../.." && pwd)
 mkdir -p "$run/checkpoints"
 resume=()
 [ -f "$run/checkpoints/last.ckpt" ] && resume=(ckpt_path=last)
-python3 "$here/train.py" experiment=generator_corpus "hydra.run.dir=$run" "+trainer.max_time=$max_time" \
-  "${resume[@]}" "$@"
+# the meshes are remeshed and encoded on the GPU too; MAX_TIME counts the run's whole training time
+python3 "$here/train.py" "experiment=${EXPERIMENT:-generator_corpus}" trainer=gpu data.device=cuda remesher.device=cuda \
+  "hydra.run.dir=$run" "+trainer.max_time=$max_time" "${resume[@]}" "$@"

@@ -177,6 +177,15 @@ def test_init_weights_keeps_the_datas_latent_statistics_and_refuses_other_classe
         init_network(model, str(run / "generator.pt"))
     with pytest.raises(ConfigError, match="init_weights"):
         init_network(model, str(tmp_path / "missing.pt"))
+    # a whole stage named new keeps its initialisation, even in another size; the rest loads
+    larger = _spec_with(trained)
+    larger["structure"] = {**larger["structure"], "channels": larger["structure"]["channels"] * 2}
+    model.generator = build_generator(larger)
+    fresh = {k: v.clone() for k, v in model.generator.state_dict().items()}
+    init_network(model, str(run / "generator.pt"), ["structure"])
+    now, old = model.generator.state_dict(), trained.state_dict()
+    assert all(torch.equal(now[k], fresh[k]) for k in now if k.startswith("structure."))
+    assert all(torch.equal(now[k], old[k]) for k in now if k.startswith("dit."))
 
 
 def test_a_new_structure_stage_trains_beside_a_frozen_dit(smoke_run, tmp_path, cache_dir):

@@ -167,7 +167,8 @@ def init_network(model, path: str, new: Sequence[str] = ()) -> None:
     """Start ``model``'s network (``TopoVAE.net``, or ``LatentFlowModule.generator``) from a weights
     file or a run's checkpoint: its shapes must match (ConfigError naming the first mismatch otherwise).
     ``shipped``: the package's weights. ``new`` (generators): modules of the model, by their dotted
-    prefix (``structure.refine``), that the file may lack; they keep their fresh initialisation."""
+    prefix (``structure.refine``, or a whole stage: ``structure``), that keep their fresh initialisation
+    whether or not the file has them (a new module, or one of another size)."""
     from topomesh.pretrained.weights import DEFAULT_WEIGHTS, WeightsError, network_state
 
     if hasattr(model, "generator"):
@@ -201,7 +202,7 @@ _DATA_BUFFERS = ("latent_mean", "latent_std")
 def _init_generator(model, path: str, new: Sequence[str] = ()) -> None:
     """``init_network`` for a latent generator: the same classes in the same order (the label embeddings
     are per class), the networks' shapes equal, but for the modules ``new`` (which keep their
-    initialisation); the latent statistics stay the data's."""
+    initialisation, whatever the file holds for them); the latent statistics stay the data's."""
     from topomesh.generation.weights import DEFAULT_GENERATOR, generator_state, shipped_generator
     from topomesh.pretrained.weights import WeightsError
 
@@ -225,9 +226,9 @@ def _init_generator(model, path: str, new: Sequence[str] = ()) -> None:
     unknown = [m for m in new if not any(k.startswith(f"{m}.") for k in own)]
     if unknown:
         raise ConfigError(f"init_new: this generator has no module {unknown[0]!r}")
-    fresh = {k for k in own if k.startswith(prefixes) and k not in state}
+    fresh = {k for k in own if k.startswith(prefixes)}
     own = {k: v for k, v in own.items() if k not in fresh}
-    state = {k: v for k, v in state.items() if k not in _DATA_BUFFERS}
+    state = {k: v for k, v in state.items() if k not in _DATA_BUFFERS and not k.startswith(prefixes)}
     bad = _first_mismatch(own, state)
     if bad:
         raise ConfigError(f"init_weights: {path} does not fit this generator (first mismatch: {bad})")
