@@ -1,0 +1,20 @@
+# @package _global_
+# The shipped 64^3 generator's stage 1 continued for 3,000 steps at lr 2e-4, as the "more steps" run of
+# docs/results.md ("Stage 1 on the solid": mean held-out 1-NNA 0.771, not better than the shipped 0.752),
+# now with an exponential moving average of the weights (callbacks.ema; decay 0.999, a horizon of about
+# 1,000 steps), which validates, tests and exports the average. The same run otherwise: the effect of
+# the average alone.
+#   python train.py experiment=generator_procedural_64_solid_ema
+defaults:
+  - generator_procedural_64_solid
+
+task_name: generator_procedural_64_solid_ema
+
+model:
+  optimizer:
+    lr: 2.0e-4
+
+callbacks:
+  ema:
+    _target_: topomesh.callbacks.ema.EMA
+    decay: 0.999
