@@ -52,6 +52,26 @@ def test_pairwise_chamfer_matches_the_single_distance_and_is_symmetric():
     assert torch.equal(s, s.t()) and bool((s.diagonal() == 0).all())
 
 
+@pytest.mark.parametrize("same", [True, False])
+@pytest.mark.parametrize("ragged", [True, False])
+def test_the_torch_chamfer_matrices_match_the_kdtree_ones(device, same, ragged):
+    """The device path (exact float64 distance matrices, several pairs per cdist, chunked here by a
+    small batch_bytes) against the k-d trees, on equal-sized and ragged clouds."""
+    g = torch.Generator().manual_seed(5)
+    sizes = [64, 40, 64, 17, 64] if ragged else [64] * 5
+    xs = [torch.rand(n, 3, generator=g, dtype=torch.float64) for n in sizes]
+    ys = None if same else [torch.rand(n, 3, generator=g, dtype=torch.float64) + 0.2 for n in sizes[:4]]
+    want = pairwise_chamfer(xs, ys, backend="kdtree")
+    got = pairwise_chamfer([x.to(device) for x in xs], None if ys is None else [y.to(device) for y in ys],
+                           backend="torch", batch_bytes=3 * 8 * 64 * 64)
+    assert got.device.type == "cpu" and got.dtype == torch.float64
+    torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-15)
+    if same:
+        assert torch.equal(got, got.t()) and bool((got.diagonal() == 0).all())
+    with pytest.raises(ValueError, match="unknown Chamfer backend"):
+        pairwise_chamfer(xs, backend="faiss")
+
+
 def test_identical_sets_cover_everything_match_exactly_and_are_indistinguishable():
     s = clouds(6, 3)
     m = distribution_metrics(s, [c.clone() for c in s])

@@ -72,15 +72,28 @@ def _kdtrees(clouds: Sequence[torch.Tensor]):
     return [cKDTree(c.detach().double().cpu().numpy()) for c in clouds]
 
 
-def pairwise_chamfer(xs: Sequence[torch.Tensor], ys: Sequence[torch.Tensor] | None = None) -> torch.Tensor:
-    """(len(xs), len(ys)) float64 Chamfer distances (CPU); ``ys`` None: xs against themselves
-    (symmetric, zero diagonal). One k-d tree per cloud, built once."""
+CHAMFER_BACKENDS = ("auto", "kdtree", "torch")
+
+
+def pairwise_chamfer(xs: Sequence[torch.Tensor], ys: Sequence[torch.Tensor] | None = None,
+                     backend: str = "auto", batch_bytes: int = 1 << 30) -> torch.Tensor:
+    """(len(xs), len(ys)) float64 Chamfer distances (on the CPU); ``ys`` None: xs against themselves
+    (symmetric, zero diagonal).
+
+    backend "kdtree": one k-d tree per cloud, built once (the CPU's fastest); "torch": exact float64
+    distance matrices on the device of ``xs[0]``, as many pairs at a time as fit ``batch_bytes``
+    (a GPU's fastest); "auto": torch where ``xs[0]`` is on a GPU, else kdtree.
+    """
+    if backend not in CHAMFER_BACKENDS:
+        raise ValueError(f"unknown Chamfer backend {backend!r}; choose one of {CHAMFER_BACKENDS}")
     for i, c in enumerate(xs):
         _check_cloud(c, f"cloud {i}")
     same = ys is None
     ys = xs if ys is None else ys
     for i, c in enumerate(ys):
         _check_cloud(c, f"cloud {i}")
+    if backend == "torch" or (backend == "auto" and xs[0].device.type != "cpu"):
+        return _pairwise_chamfer_torch(xs, ys, same, batch_bytes)
     tx, ty = _kdtrees(xs), (None if same else _kdtrees(ys))
     ty = tx if same else ty
     px = [c.detach().double().cpu().numpy() for c in xs]
@@ -94,6 +107,32 @@ def pairwise_chamfer(xs: Sequence[torch.Tensor], ys: Sequence[torch.Tensor] | No
             if same:
                 out[j, i] = out[i, j]
     return torch.from_numpy(out)
+
+
+def _pairwise_chamfer_torch(xs, ys, same: bool, batch_bytes: int) -> torch.Tensor:
+    dev = xs[0].device
+    px = [c.detach().to(dev, torch.float64) for c in xs]
+    py = px if same else [c.detach().to(dev, torch.float64) for c in ys]
+    out = torch.zeros(len(xs), len(ys), dtype=torch.float64, device=dev)
+    sizes = {c.shape[0] for c in py}
+    stacked = torch.stack(py) if len(sizes) == 1 else None  # equal sizes: many pairs per cdist
+    for i, x in enumerate(px):
+        first = i + 1 if same else 0
+        if stacked is None:
+            for j in range(first, len(py)):
+                d = torch.cdist(x, py[j], compute_mode="donot_use_mm_for_euclid_dist")
+                out[i, j] = d.min(dim=1).values.square().mean() + d.min(dim=0).values.square().mean()
+            continue
+        step = max(1, batch_bytes // (8 * x.shape[0] * stacked.shape[1]))
+        for j0 in range(first, len(py), step):
+            ys_ = stacked[j0:j0 + step]  # (J, Q, 3)
+            d = torch.cdist(x.expand(ys_.shape[0], -1, -1), ys_, compute_mode="donot_use_mm_for_euclid_dist")
+            out[i, j0:j0 + ys_.shape[0]] = (d.min(dim=2).values.square().mean(dim=1)
+                                             + d.min(dim=1).values.square().mean(dim=1))
+    if same:
+        out = torch.triu(out, diagonal=1)
+        out = out + out.t()
+    return out.cpu()
 
 
 def coverage(d_sr: torch.Tensor) -> float:
@@ -135,12 +174,15 @@ def _check_matrix(d: torch.Tensor) -> None:
         raise ValueError(f"need a non-empty 2-D distance matrix, got {getattr(d, 'shape', type(d).__name__)}")
 
 
-def distribution_metrics(samples: Sequence[torch.Tensor], refs: Sequence[torch.Tensor]) -> dict[str, float]:
-    """COV, MMD (Chamfer) and 1-NNA (Chamfer) of sample clouds against reference clouds (each (P, 3))."""
+def distribution_metrics(samples: Sequence[torch.Tensor], refs: Sequence[torch.Tensor],
+                         backend: str = "auto") -> dict[str, float]:
+    """COV, MMD (Chamfer) and 1-NNA (Chamfer) of sample clouds against reference clouds (each (P, 3));
+    ``backend``: of ``pairwise_chamfer`` (auto: torch where the samples are on a GPU)."""
     if not samples or not refs:
         raise ValueError(f"need samples and references, got {len(samples)} and {len(refs)}")
-    d_sr = pairwise_chamfer(samples, refs)
-    d_ss, d_rr = pairwise_chamfer(samples), pairwise_chamfer(refs)
+    refs = [r.to(samples[0].device) for r in refs]  # on a GPU, every matrix is built there
+    d_sr = pairwise_chamfer(samples, refs, backend=backend)
+    d_ss, d_rr = pairwise_chamfer(samples, backend=backend), pairwise_chamfer(refs, backend=backend)
     return {"cov": coverage(d_sr), "mmd": minimum_matching_distance(d_sr), "1nna": one_nna(d_sr, d_ss, d_rr)}
 
 
