@@ -10,7 +10,7 @@
 # It installs warp, the baseline checkout (in /root/base) and the pybullet objects (in /root/pb),
 # then the open issues' GPU measurements by priority, each only if its time cap still fits BUDGET
 # seconds: training-step throughput (16), generation timing (19), 128^3 / 256^3 preparation (16),
-# the 1024^3 remesh table (17). Everything lands in $OUT (job.log says what ran and its exit status).
+# the 1024^3 remesh table (17; all four rows took 49 s on an H200). Everything lands in $OUT (job.log says what ran and its exit status).
 # Usage: BUDGET=300 OUT=$OUT [STEPS="train gen prep remesh"] bash scripts/gpu/measure_all.sh (STEPS picks the
 # parts; a second call on the warm machine skips the installs)
 T0=$(date +%s)
@@ -39,5 +39,5 @@ if want gen; then
   for r in 32 64; do fits 150 && { timeout 150 python3 -m topomesh.cli.generate /root/gen$r --res $r --num 64 --device cuda --no-render > $OUT/generate_$r.log 2>&1; log generate $r rc=$?; cp /root/gen$r/samples.json $OUT/generate_$r.json 2>/dev/null; }; done
 fi
 want prep && fits 120 && { timeout 120 python3 scripts/prepare_corpus.py --res 128 256 --device cuda --workers 14 --override data.source.sources.cad.source.num_shapes=60 data.source.sources.pybullet.source.limit=30 data.source.sources.shared=null --out $OUT/prepare_128_256.json > $OUT/prepare_128_256.log 2>&1; log prepare 128 256 rc=$?; }
-want remesh && fits 300 && { timeout 300 python3 scripts/bench/remesh.py --device cuda --res 1024 --mesh-dir /root/meshes --meshes fandisk.obj featuretype.stl plate_holes.stl --l2 --repeats 1 --no-mesh2sdf --threads 8 --out $OUT --name remesh_cuda_1024 --dihedral $OUT/dihedral_1024.png > $OUT/remesh_1024.log 2>&1; log remesh1024 rc=$?; }
+want remesh && fits 120 && { timeout 120 python3 scripts/bench/remesh.py --device cuda --res 1024 --mesh-dir /root/meshes --meshes fandisk.obj featuretype.stl plate_holes.stl --l2 --repeats 3 --no-mesh2sdf --threads 8 --out $OUT --name remesh_cuda_1024 --dihedral $OUT/dihedral_1024.png > $OUT/remesh_1024.log 2>&1; log remesh1024 rc=$?; }
 log end
