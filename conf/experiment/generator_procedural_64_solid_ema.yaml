@@ -4,7 +4,10 @@
 # now with an exponential moving average of the weights (callbacks.ema; decay 0.999, a horizon of about
 # 1,000 steps), which validates, tests and exports the average. The same run otherwise: the effect of
 # the average alone.
-#   python train.py experiment=generator_procedural_64_solid_ema
+# Stage 2 stays frozen, so the latents must be those of the VAE it was trained on: stage 3's (topovae.pt of
+# git 8fc6d03; the shipped VAE has its decoder but a later encoder, and init_weights refuses it).
+#   git show 8fc6d03:src/topomesh/pretrained/weights/topovae.pt > topovae_stage3.pt
+#   python train.py experiment=generator_procedural_64_solid_ema data.vae=topovae_stage3.pt
 defaults:
   - generator_procedural_64_solid
 

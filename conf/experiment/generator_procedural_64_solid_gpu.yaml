@@ -7,7 +7,7 @@
 # data.vae names that VAE, whose latent statistics the DiT was trained with. Whatever encodes the
 # latents, the voxel sets stage 1 learns are the data's own.
 #   EXPERIMENT=generator_procedural_64_solid_gpu bash scripts/gpu/train_generator.sh RUN 00:00:09:00 \
-#     data.vae=<the stage-3 Topo-VAE>
+#     data.vae=<the stage-3 Topo-VAE: git show 8fc6d03:src/topomesh/pretrained/weights/topovae.pt>
 # Measured, not shipped (one H200, 8,000 steps in 7.5 minutes; docs/results.md, "A larger stage 1 on one
 # GPU"): held-out mean 1-NNA 0.859 against the shipped 0.752, validation structure loss 0.124 against
 # 0.0985 and still falling. From scratch it learns more slowly than the small stage 1 from its shell start.

@@ -177,6 +177,14 @@ def test_init_weights_keeps_the_datas_latent_statistics_and_refuses_other_classe
         init_network(model, str(run / "generator.pt"))
     with pytest.raises(ConfigError, match="init_weights"):
         init_network(model, str(tmp_path / "missing.pt"))
+    # a frozen stage 2 keeps its latent statistics only on the same VAE's latents
+    other_vae = {"latent_sha256": "f" * 64}
+    model = type("Module", (), {"generator": build_generator(trained.spec()), "trained_stages": ("structure",),
+                                "vae_identity": other_vae})()
+    with pytest.raises(ConfigError, match=r"stage 2 \(frozen here\).*pass data.vae"):
+        init_network(model, str(run / "generator.pt"))
+    model.trained_stages = ("structure", "latent")
+    init_network(model, str(run / "generator.pt"))
     # a whole stage named new keeps its initialisation, even in another size; the rest loads
     larger = _spec_with(trained)
     larger["structure"] = {**larger["structure"], "channels": larger["structure"]["channels"] * 2}

@@ -217,6 +217,7 @@ def _init_generator(model, path: str, new: Sequence[str] = ()) -> None:
     except (WeightsError, FileNotFoundError) as exc:
         raise ConfigError(f"init_weights: {exc}") from exc
     gen = model.generator
+    _check_frozen_dit_latents(model, config, path)
     classes = list(config["generator"].get("classes", []))
     if classes != list(gen.classes):
         raise ConfigError(f"init_weights: {path} was trained on classes {classes}, this data has "
@@ -237,6 +238,19 @@ def _init_generator(model, path: str, new: Sequence[str] = ()) -> None:
         log.info("kept the new modules %s at their initialisation (%d tensors)", list(new), len(fresh))
     log.info("generator initialised from %s (trained at res %s; now res %d)", path,
              config["generator"].get("res"), gen.res)
+
+
+def _check_frozen_dit_latents(model, config: dict, path: str) -> None:
+    """A frozen stage 2 (``model.trained_stages`` without ``latent``) keeps the latent statistics it was
+    trained with only on the latents of the same VAE latent side: refuse data encoded by another."""
+    if "latent" in getattr(model, "trained_stages", ("latent",)):
+        return
+    want = str(config.get("vae", {}).get("latent_sha256", ""))
+    got = str(getattr(model, "vae_identity", {}).get("latent_sha256", ""))
+    if want and got and want != got:
+        raise ConfigError(f"init_weights: {path}'s stage 2 (frozen here) was trained on the latents of the VAE with "
+                          f"latent side {want[:12]}, but data.vae encodes with {got[:12]}: pass data.vae=<that VAE>, "
+                          "or train stage 2 too (model.trained_stages=[structure,latent])")
 
 
 def build(cfg: DictConfig, extra_callbacks: list | None = None):
