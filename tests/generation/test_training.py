@@ -196,6 +196,26 @@ def test_init_weights_keeps_the_datas_latent_statistics_and_refuses_other_classe
     assert all(torch.equal(now[k], old[k]) for k in now if k.startswith("dit."))
 
 
+def test_a_run_with_the_ema_exports_and_checkpoints_the_average(tmp_path, cache_dir):
+    """callbacks.ema: the exported generator.pt is the average, and so is a generator read from the
+    checkpoint (export, init_weights), not the checkpoint's raw state_dict."""
+    cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", *QUIET, "data.progress=false", "test=false",
+                                          "trainer.max_steps=6", "callbacks.model_checkpoint.every_n_train_steps=6",
+                                          "+callbacks.ema._target_=topomesh.callbacks.ema.EMA",
+                                          "+callbacks.ema.decay=0.9"], cache=cache_dir)
+    run_train(cfg)
+    run = tmp_path / "run"
+    exported, _ = load_generator(run / "generator.pt")
+    from_ckpt, _, meta = checkpoint_generator(run / "checkpoints" / "last.ckpt")
+    assert meta["global_step"] == 6
+    raw = torch.load(run / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=True)["state_dict"]
+    differs = 0
+    for k, v in exported.state_dict().items():
+        assert torch.equal(v, from_ckpt.state_dict()[k]), k
+        differs += not torch.equal(v, raw[f"generator.{k}"])
+    assert differs > 0  # the average is not the last step's weights
+
+
 def test_a_new_structure_stage_trains_beside_a_frozen_dit(smoke_run, tmp_path, cache_dir):
     """init_weights + init_new + trained_stages: the file's DiT stays as it was, stage 1 (with the new
     full-resolution refinement, started at zero) trains; stage 2 alone is scored in the test."""

@@ -10,7 +10,8 @@ the average forget its starting point early on. Validation runs on the average (
 and at the end of fitting the average replaces the weights, so whatever the module exports or tests
 then (the generator's ``generator.pt``, ``trainer.test``) uses it. Checkpoints keep the raw weights
 in their ``state_dict`` and the average in this callback's state, so a resumed run continues both.
-A checkpoint's ``state_dict`` (``init_weights=RUN/checkpoints/last.ckpt``) is therefore the raw weights.
+A generator read from a checkpoint (``init_weights=RUN/checkpoints/last.ckpt``,
+``topomesh-export-generator RUN``) gets the average (``generation.weights``).
 """
 
 from __future__ import annotations

@@ -197,14 +197,25 @@ def checkpoint_generator(path) -> tuple[LatentGenerator, dict, dict]:
 
 
 def _checkpoint_parts(ckpt, p: Path) -> tuple[dict, dict]:
-    """(generator state, config) of a loaded ``LatentFlowModule`` checkpoint."""
+    """(generator state, config) of a loaded ``LatentFlowModule`` checkpoint; where the run kept a moving
+    average of its weights (``callbacks.ema.EMA``), the average's, as the run itself exports and tests."""
     if not isinstance(ckpt, dict) or "pytorch-lightning_version" not in ckpt or CKPT_KEY not in ckpt:
         raise WeightsError(f"{p}: not a Lightning checkpoint of a topomesh generator (no {CKPT_KEY!r} entry)")
     config = _check_config(ckpt[CKPT_KEY], p)
-    state = {k[len(CKPT_PREFIX):]: v for k, v in ckpt.get("state_dict", {}).items() if k.startswith(CKPT_PREFIX)}
+    merged = dict(ckpt.get("state_dict", {}))
+    merged.update(_ema_shadow(ckpt))
+    state = {k[len(CKPT_PREFIX):]: v for k, v in merged.items() if k.startswith(CKPT_PREFIX)}
     if not state:
         raise WeightsError(f"{p}: the checkpoint's state_dict has no {CKPT_PREFIX}* entries")
     return state, config
+
+
+def _ema_shadow(ckpt: dict) -> dict:
+    """The EMA callback's averaged parameters in a checkpoint (``{}`` without one)."""
+    for key, st in (ckpt.get("callbacks") or {}).items():
+        if str(key).split("{")[0] == "EMA" and isinstance(st, dict):
+            return dict(st.get("shadow", {}))
+    return {}
 
 
 def generator_state(path) -> tuple[dict[str, torch.Tensor], dict]:
