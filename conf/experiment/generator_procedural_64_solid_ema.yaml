@@ -8,6 +8,8 @@
 # git 8fc6d03; the shipped VAE has its decoder but a later encoder, and init_weights refuses it).
 #   git show 8fc6d03:src/topomesh/pretrained/weights/topovae.pt > topovae_stage3.pt
 #   python train.py experiment=generator_procedural_64_solid_ema data.vae=topovae_stage3.pt
+# Measured, not shipped (docs/results.md, "A moving average of the weights"): validation structure loss
+# 0.0939 against 0.0953 without the average, held-out mean 1-NNA 0.766 against 0.771 (shipped: 0.752).
 defaults:
   - generator_procedural_64_solid
 
