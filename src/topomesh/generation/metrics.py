@@ -114,18 +114,12 @@ def _pairwise_chamfer_torch(xs, ys, same: bool, batch_bytes: int) -> torch.Tenso
     px = [c.detach().to(dev, torch.float64) for c in xs]
     py = px if same else [c.detach().to(dev, torch.float64) for c in ys]
     out = torch.zeros(len(xs), len(ys), dtype=torch.float64, device=dev)
-    sizes = {c.shape[0] for c in py}
-    stacked = torch.stack(py) if len(sizes) == 1 else None  # equal sizes: many pairs per cdist
+    # equal sizes: many pairs per cdist; ragged clouds: one pair at a time
+    stacked = torch.stack(py) if len({c.shape[0] for c in py}) == 1 else None
     for i, x in enumerate(px):
-        first = i + 1 if same else 0
-        if stacked is None:
-            for j in range(first, len(py)):
-                d = torch.cdist(x, py[j], compute_mode="donot_use_mm_for_euclid_dist")
-                out[i, j] = d.min(dim=1).values.square().mean() + d.min(dim=0).values.square().mean()
-            continue
-        step = max(1, batch_bytes // (8 * x.shape[0] * stacked.shape[1]))
-        for j0 in range(first, len(py), step):
-            ys_ = stacked[j0:j0 + step]  # (J, Q, 3)
+        step = 1 if stacked is None else max(1, batch_bytes // (8 * x.shape[0] * stacked.shape[1]))
+        for j0 in range(i + 1 if same else 0, len(py), step):
+            ys_ = py[j0][None] if stacked is None else stacked[j0:j0 + step]  # (J, Q, 3)
             d = torch.cdist(x.expand(ys_.shape[0], -1, -1), ys_, compute_mode="donot_use_mm_for_euclid_dist")
             out[i, j0:j0 + ys_.shape[0]] = (d.min(dim=2).values.square().mean(dim=1)
                                              + d.min(dim=1).values.square().mean(dim=1))
