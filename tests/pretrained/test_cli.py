@@ -161,3 +161,50 @@ def test_turn_reconstructs_in_the_turned_pose_and_writes_the_mesh_back_in_the_in
 
 def test_turn_refuses_a_dmc_output(tmp_path, capsys, box):
     _fails(capsys, [box, tmp_path / "out.dmc", "--turn", "17", "23", "11"], "--turn", "mesh output")
+
+
+def test_input_chamfer_is_zero_for_the_same_mesh_and_grows_with_a_shift():
+    from topomesh.pretrained.reconstruct import input_chamfer
+
+    m = trimesh.creation.box(extents=(1.0, 0.7, 0.5))
+    v, f = torch.from_numpy(m.vertices), torch.from_numpy(m.faces)
+    assert input_chamfer(v, f, v, f) == 0.0  # the same sample stream on both: exactly 0
+    near = input_chamfer(v + torch.tensor([0.05, 0.0, 0.0], dtype=v.dtype), f, v, f)
+    far = input_chamfer(v + torch.tensor([0.2, 0.0, 0.0], dtype=v.dtype), f, v, f)
+    assert 0.0 < near < far
+    assert input_chamfer(v[:0], f[:0], v, f) == float("inf")
+
+
+def test_best_pose_keeps_the_pose_closest_to_the_input(box, shipped_info):
+    from topomesh.pretrained.reconstruct import POSE_TURNS, input_chamfer, reconstruct, reconstruct_best_pose
+    from topomesh.remesh.io import load_mesh
+
+    model = load_autoencoder()[0]
+    res = min(shipped_info.resolutions)
+    best = reconstruct_best_pose(box, model, shipped_info, 3, res=res, metrics=True)
+    assert [s["turn"] for s in best.pose_scores] == [None if t is None else list(t) for t in POSE_TURNS[:3]]
+    scores = [s["chamfer"] for s in best.pose_scores]
+    chosen = POSE_TURNS[scores.index(min(scores))]
+    assert best.turn == (None if chosen is None else list(chosen))
+    assert_valid_mesh(best.verts, best.faces, watertight=True)
+    # the kept mesh is that pose's reconstruction, turned back into the input frame, and its score is its own
+    again = reconstruct(box, model, shipped_info, res=res, turn=chosen)
+    assert torch.equal(again.faces, best.faces) and torch.allclose(again.verts, best.verts, atol=1e-6)
+    v, f = load_mesh(box)
+    assert input_chamfer(best.verts, best.faces, torch.from_numpy(v), torch.from_numpy(f)) == pytest.approx(min(scores))
+    assert best.metrics["cd"] < 0.05 and best.metrics_remeshed is not None
+    with pytest.raises(ValueError, match="poses must be"):
+        reconstruct_best_pose(box, model, shipped_info, len(POSE_TURNS) + 1, res=res)
+    with pytest.raises(ValueError, match="chooses the turn"):
+        reconstruct_best_pose(box, model, shipped_info, 2, res=res, turn=(1.0, 2.0, 3.0))
+
+
+def test_poses_on_the_command_line(tmp_path, capsys, box, shipped_info):
+    res = str(min(shipped_info.resolutions))
+    _fails(capsys, [box, tmp_path / "out.obj", "--poses", "0"], "--poses", "from 1")
+    _fails(capsys, [box, tmp_path / "out.obj", "--poses", "2", "--turn", "1", "2", "3"], "--poses", "not both")
+    _fails(capsys, [box, tmp_path / "out.dmc", "--poses", "2"], "--poses", "mesh output")
+    assert cli.main([str(box), str(tmp_path / "out.obj"), "--res", res, "--poses", "2", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out["poses"]) == 2 and out["poses"][0]["turn"] is None
+    assert out["turn"] in (None, out["poses"][1]["turn"]) and 0.0 <= out["metrics"]["f1"] <= 1.0

@@ -8,7 +8,9 @@ file or a Lightning checkpoint of a training run (its model settings are read fr
 network's own error), ``--json`` prints them as one JSON object; ``--latent FILE`` saves the sparse
 latent (coords + mean features). ``--turn X Y Z`` reconstructs the input turned by those angles and
 writes the mesh turned back (the latent and the remeshed-input metrics stay in the turned frame; a .dmc
-output refuses it). Bad input exits with status 2 and one line on stderr.
+output refuses it). ``--poses K`` tries the input as it lies and K - 1 fixed turns
+(``pretrained.reconstruct.POSE_TURNS``) and keeps the reconstruction closest to the input (K times the
+time; mesh outputs only). Bad input exits with status 2 and one line on stderr.
 """
 
 from __future__ import annotations
@@ -40,6 +42,10 @@ def parse_args(argv=None) -> argparse.Namespace:
                     help="reconstruct the input turned by these angles (degrees about x, y, z) and turn the mesh "
                          "back; the shipped weights score flat faces on the axis planes far better this way, "
                          "e.g. --turn 17 23 11 (mesh outputs only)")
+    ap.add_argument("--poses", type=int, default=1,
+                    help="try the input as it lies and POSES - 1 fixed turns, and keep the reconstruction "
+                         "closest to the input (Chamfer distance); POSES times the time (default 1: as it "
+                         "lies; mesh outputs only)")
     return ap.parse_args(argv)
 
 
@@ -64,8 +70,10 @@ def main(argv=None) -> int:
 
     from topomesh.cli.export_weights import RunConfigError
     from topomesh.pretrained.reconstruct import (
+        POSE_TURNS,
         check_output_suffix,
         reconstruct,
+        reconstruct_best_pose,
         save_latent,
         write_mesh,
     )
@@ -91,6 +99,13 @@ def main(argv=None) -> int:
     if args.turn is not None and Path(args.output).suffix.lower() == ".dmc":
         return _fail("--turn writes a mesh turned back into the input's frame, which is not on a grid: "
                      "use a mesh output (.obj, .ply, ...) or leave --turn out for a .dmc record")
+    if not 1 <= args.poses <= len(POSE_TURNS):
+        return _fail(f"--poses must be from 1 to {len(POSE_TURNS)}, got {args.poses}")
+    if args.poses > 1 and args.turn is not None:
+        return _fail("--poses chooses the turn itself: pass --turn or --poses, not both")
+    if args.poses > 1 and Path(args.output).suffix.lower() == ".dmc":
+        return _fail("--poses may write a mesh turned back into the input's frame, which is not on a grid: "
+                     "use a mesh output (.obj, .ply, ...) for --poses")
     try:
         dev = torch.device(args.device)
     except RuntimeError:
@@ -100,8 +115,12 @@ def main(argv=None) -> int:
     try:
         model, info = load_model(args.ckpt, args.config, args.device)
         res = info.check_res(args.res)
-        rec = reconstruct(src, model, info, res=res, device=args.device, metrics=want_metrics, samples=args.samples,
-                          turn=args.turn)
+        if args.poses > 1:
+            rec = reconstruct_best_pose(src, model, info, args.poses, res=res, device=args.device,
+                                        metrics=want_metrics, samples=args.samples)
+        else:
+            rec = reconstruct(src, model, info, res=res, device=args.device, metrics=want_metrics,
+                              samples=args.samples, turn=args.turn)
     except MeshInputError as exc:
         return _fail(f"bad input: {exc}")
     except (WeightsError, RunConfigError) as exc:
@@ -122,7 +141,8 @@ def main(argv=None) -> int:
                "samples": rec.encoder_points, "device": str(args.device),
                "verts": int(rec.verts.shape[0]), "faces": int(rec.faces.shape[0]),
                "latent_voxels": int(rec.latent_coords.shape[0]), "open_edges": rec.open_edges,
-               "added_voxels": rec.added_voxels, "turn": args.turn, "seconds": rec.timings}
+               "added_voxels": rec.added_voxels, "turn": rec.turn, "seconds": rec.timings,
+               **({"poses": rec.pose_scores} if rec.pose_scores else {})}
     if args.json:
         print(json.dumps({**summary, "metrics": rec.metrics, "metrics_remeshed": rec.metrics_remeshed,
                           "remesh_fidelity": rec.remesh_fidelity, **({"latent": args.latent} if args.latent else {})},

@@ -30,6 +30,8 @@ from topomesh.data.prepare import Item, PrepareSettings, prepare_item
 from topomesh.data.prepare_types import samples_at
 from topomesh.geometry.dmc_grid import DMCGrid, dmc_grid_from_mesh
 from topomesh.metrics import MetricSettings, evaluate
+from topomesh.metrics.knn import nearest
+from topomesh.metrics.sampling import sample_surface
 from topomesh.models.autoencoder import MeshAutoencoder
 from topomesh.models.decoder.output import DecodedShape
 from topomesh.models.sparse.tensor import SparseVoxelTensor
@@ -68,6 +70,8 @@ class Reconstruction:
         open_edges: crossing edges of the decoder's own mesh that lacked a cell (its holes).
         added_voxels: voxels ``closing`` added to close them (0 without closing).
         encoder_points: surface samples the encoder read.
+        turn: the (x, y, z) degrees the input was turned by (None: as it lies).
+        pose_scores: ``reconstruct_best_pose``'s poses, each ``{"turn", "chamfer"}`` (empty otherwise).
     """
 
     verts: torch.Tensor
@@ -85,6 +89,8 @@ class Reconstruction:
     open_edges: int = 0
     added_voxels: int = 0
     encoder_points: int = 0
+    turn: list[float] | None = None
+    pose_scores: list[dict] = field(default_factory=list)
 
     @property
     def is_empty(self) -> bool:
@@ -231,17 +237,85 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
                             latent_feats=out.latent.mean.float().cpu(), latent_res=z.res, res=res,
                             remesh_fidelity=dict(rec.get("metrics", {})), open_edges=open_edges,
                             added_voxels=added, encoder_points=int(sample.points.shape[0]))
+    result.turn = None if turn is None else [float(d) for d in turn]
+    result.timings = {"prepare": t1 - t0, "network": t2 - t1, "close": t3 - t2}
     if metrics:
-        settings = MetricSettings(**info.metrics)
-        m = evaluate(verts.double(), faces, torch.from_numpy(np.asarray(in_verts, dtype=np.float64)),
-                     torch.from_numpy(np.asarray(in_faces, dtype=np.int64)), settings)
-        result.metrics = {k: float(v) for k, v in m.items()}
-        gm = gt.to_mesh(world=True)
-        m = evaluate(verts_grid.cpu(), faces, gm.verts.double().cpu(), gm.faces.cpu(), settings)
-        result.metrics_remeshed = {k: float(v) for k, v in m.items()}
-    t4 = time.perf_counter()
-    result.timings = {"prepare": t1 - t0, "network": t2 - t1, "close": t3 - t2, "metrics": t4 - t3,
-                      "total": t4 - t0}
+        measure(result, in_verts, in_faces, info)
+    result.timings["total"] = time.perf_counter() - t0
+    return result
+
+
+def measure(result: Reconstruction, in_verts, in_faces, info: WeightsInfo) -> None:
+    """Fill ``result.metrics`` (against the input mesh ``in_verts`` (V, 3), ``in_faces`` (F, 3)) and
+    ``metrics_remeshed`` (against the remeshed input, in its grid's frame) with the weights' metric
+    settings, and ``timings["metrics"]``."""
+    t0 = time.perf_counter()
+    settings = MetricSettings(**info.metrics)
+    m = evaluate(result.verts.double(), result.faces, torch.from_numpy(np.asarray(in_verts, dtype=np.float64)),
+                 torch.from_numpy(np.asarray(in_faces, dtype=np.int64)), settings)
+    result.metrics = {k: float(v) for k, v in m.items()}
+    gm = result.remeshed.to_mesh(world=True)
+    mesh = result.dmc.to_mesh()
+    m = evaluate(result.remeshed.to_world(mesh.verts.double()).cpu(), mesh.faces, gm.verts.double().cpu(),
+                 gm.faces.cpu(), settings)
+    result.metrics_remeshed = {k: float(v) for k, v in m.items()}
+    result.timings["metrics"] = time.perf_counter() - t0
+
+
+# The turns ``reconstruct_best_pose`` tries, in order: the input as it lies, then fixed turns away from
+# the axis planes (the first is the one docs/results.md measures ``--turn`` with), then more of them.
+POSE_TURNS: tuple[tuple[float, float, float] | None, ...] = (
+    None, (17.0, 23.0, 11.0), (-31.0, 13.0, 43.0), (41.0, -29.0, 7.0), (11.0, 47.0, -19.0),
+    (-23.0, -37.0, 29.0), (53.0, 19.0, -41.0), (29.0, -11.0, -53.0))
+
+
+def input_chamfer(verts: torch.Tensor, faces: torch.Tensor, in_verts: torch.Tensor, in_faces: torch.Tensor,
+                  points: int = 10000, seed: int = 0) -> float:
+    """Symmetric Chamfer distance (mean of the two directions' mean nearest distances, in the meshes'
+    units) between two meshes (V, 3) / (F, 3), from ``points`` surface samples of each: how
+    ``reconstruct_best_pose`` ranks poses. inf for an empty first mesh."""
+    pred = sample_surface(verts.double(), faces, points, seed)
+    if len(pred) == 0:
+        return float("inf")
+    ref = sample_surface(in_verts.double(), in_faces, points, seed)
+    d_pred, _ = nearest(pred.points, ref.points)
+    d_ref, _ = nearest(ref.points, pred.points)
+    return 0.5 * float(d_pred.mean() + d_ref.mean())
+
+
+@torch.no_grad()
+def reconstruct_best_pose(path, model: MeshAutoencoder, info: WeightsInfo, poses: int, metrics: bool = False,
+                          **kwargs) -> Reconstruction:
+    """``reconstruct`` under each of the first ``poses`` turns of ``POSE_TURNS`` and keep the one whose
+    mesh (turned back) is closest to the input (``input_chamfer``): a test-time search over poses for
+    weights that reconstruct some poses better than others. ``poses`` times the time of one
+    reconstruction. ``result.turn`` is the chosen turn (None: as it lies) and ``result.pose_scores``
+    lists each pose's turn and Chamfer distance; ``metrics`` are measured for the chosen one.
+    ``kwargs`` go to ``reconstruct`` (``turn`` is this function's to choose).
+
+    Raises:
+        ValueError unless 1 <= poses <= len(POSE_TURNS), or for ``turn`` in kwargs; as ``reconstruct``.
+    """
+    if isinstance(poses, bool) or int(poses) != poses or not 1 <= poses <= len(POSE_TURNS):
+        raise ValueError(f"poses must be an integer from 1 to {len(POSE_TURNS)}, got {poses!r}")
+    if "turn" in kwargs:
+        raise ValueError("reconstruct_best_pose chooses the turn itself: pass turn to reconstruct instead")
+    t0 = time.perf_counter()
+    in_verts, in_faces = load_mesh(path)
+    iv = torch.from_numpy(np.asarray(in_verts, dtype=np.float64))
+    fi = torch.from_numpy(np.asarray(in_faces, dtype=np.int64))
+    best, scores = None, []
+    for turn in POSE_TURNS[:int(poses)]:
+        rec = reconstruct(path, model, info, turn=turn, **kwargs)
+        cd = input_chamfer(rec.verts, rec.faces, iv, fi) if not rec.is_empty else float("inf")
+        scores.append({"turn": None if turn is None else list(turn), "chamfer": cd if np.isfinite(cd) else None})
+        if best is None or cd < best[0]:
+            best = (cd, rec)
+    result = best[1]
+    result.pose_scores = scores
+    if metrics:
+        measure(result, in_verts, in_faces, info)
+    result.timings["total"] = time.perf_counter() - t0
     return result
 
 
