@@ -1,9 +1,10 @@
 # @package _global_
 # The whole Topo-VAE (encoder, latent head and decoder) fine-tuned on one GPU from the shipped weights
-# (stage 5), at 128^3 with every 2nd step at 64^3, on stage 5's corpus. Every earlier stage trained at
+# (stage 5), at 128^3 alone, on stage 5's corpus with half its turned CAD parts (400; preparing 128^3 costs
+# GPU minutes: about 2.7 s an item on one of 14 workers). Every earlier stage trained at
 # 128^3 on the CPU froze part of the model, and stage 5 (encoder alone, 6,000 GPU steps) found the frozen
 # decoder and the model's size to bound it (docs/results.md); this run trains the decoder too.
-#   EXPERIMENT=corpus_vae_gpu_full_128 bash scripts/gpu/train_corpus.sh RUN 00:00:08:00 "64 128" \
+#   EXPERIMENT=corpus_vae_gpu_full_128 bash scripts/gpu/train_corpus.sh RUN 00:00:08:00 "128" \
 #     data.source.sources.shared=null
 # The latent space moves with the encoder, so the shipped generators keep the VAE they were trained on.
 defaults:
@@ -13,6 +14,11 @@ task_name: corpus_vae_gpu_full_128
 
 data:
   res: 128
+  source:
+    sources:
+      cad:
+        source:
+          num_shapes: 400
 
 model:
   frozen: []
@@ -20,12 +26,11 @@ model:
     lr: 2.0e-4
 
 trainer:
-  max_steps: 8000
+  max_steps: 5000
 
 callbacks:
   progressive_resolution:
     stages: [[0, 128]]
-    replay: [64]
-    replay_every: 2
+    replay: null
   model_checkpoint:
     every_n_train_steps: 250
