@@ -40,6 +40,8 @@ def main() -> None:
     ap.add_argument("--meshes", nargs="*", default=None, help="file names in --mesh-dir (default: every mesh)")
     ap.add_argument("--res", type=int, default=128)
     ap.add_argument("--poses", type=int, default=4)
+    ap.add_argument("--keep-logit", type=float, default=None,
+                    help="the decoder's pruning threshold (default: the weights' own; lower keeps more)")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", default=None, help="write the rows and means here (JSON)")
     args = ap.parse_args()
@@ -54,7 +56,7 @@ def main() -> None:
         iv, fi = torch.from_numpy(np.asarray(v, dtype=np.float64)), torch.from_numpy(np.asarray(f, dtype=np.int64))
         poses = []
         for turn in turns:
-            r = reconstruct(root / name, model, info, res=args.res, metrics=True, turn=turn)
+            r = reconstruct(root / name, model, info, res=args.res, metrics=True, turn=turn, keep_logit=args.keep_logit)
             poses.append({"turn": None if turn is None else list(turn),
                           "chamfer": input_chamfer(r.verts, r.faces, iv, fi) if not r.is_empty else math.inf,
                           **{k: r.metrics[k] for k in KEYS}})
@@ -65,13 +67,15 @@ def main() -> None:
              f"--poses {len(turns)} (smallest Chamfer)": lambda r: r["poses"][r["chosen"]],
              "best F1 (ceiling)": lambda r: r["poses"][r["best_f1"]]}
     means = {label: {k: mean([pick(r) for r in rows], k) for k in KEYS} for label, pick in picks.items()}
-    print(f"{len(rows)} meshes at {args.res}^3, weights {info.path.name}, against the input:")
+    print(f"{len(rows)} meshes at {args.res}^3, weights {info.path.name}, keep_logit {args.keep_logit}, "
+          "against the input:")
     for label, m in means.items():
         print(f"  {label:<32s} " + "  ".join(f"{k} {m[k]:.4f}" for k in KEYS))
     agree = sum(r["chosen"] == r["best_f1"] for r in rows)
     print(f"  the Chamfer choice is the best-F1 pose for {agree} of {len(rows)} meshes")
     if args.out:
-        out = {"res": args.res, "weights": str(info.path), "turns": [list(t) if t else None for t in turns],
+        out = {"res": args.res, "weights": str(info.path), "keep_logit": args.keep_logit,
+               "turns": [list(t) if t else None for t in turns],
                "rows": rows, "means": means, "chosen_is_best_f1": agree}
         Path(args.out).parent.mkdir(parents=True, exist_ok=True)
         Path(args.out).write_text(json.dumps(out, indent=1) + "\n")

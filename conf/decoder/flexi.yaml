@@ -7,3 +7,4 @@ depth: 2
 num_heads: 4
 window_size: 64
 delta_bound: 0.45
+keep_logit: 0.0    # at inference, keep a child voxel whose keep logit exceeds this (lower keeps more)

@@ -154,3 +154,32 @@ def test_decoder_rejects_bad_arguments(sphere16):
         FlexiDecoupledDecoder(channels=(16, 8), depth=1, num_heads=2)(z, teacher=[sphere16])
     with pytest.raises(ValueError, match="delta_bound"):
         FlexiDecoupledDecoder(delta_bound=0.6)
+    with pytest.raises(ValueError, match="keep_logit"):
+        FlexiDecoupledDecoder(keep_logit=float("nan"))
+
+
+@pytest.mark.parametrize("cls", DECODERS)
+def test_a_lower_keep_logit_keeps_more_voxels(cls, sphere16):
+    torch.manual_seed(3)
+    dec = tiny_decoder(cls).eval()
+    z = latent_for(sphere16, 4)
+    first, parents = {}, {}
+    with torch.no_grad():
+        for blk in dec.trunk.blocks:  # logits around 0, so that the threshold matters at every level
+            blk.prune_head[1].bias.fill_(0.5)
+        for t in (1.0, 0.0, -1.0):
+            dec.keep_logit = t
+            out = dec(z)
+            # every level keeps exactly the children whose logit exceeds the threshold
+            assert out.shapes[0].grid.num_voxels == int((out.prune_logits[-1] > t).sum())
+            first[t] = out.prune_logits[0]
+            # the second level's candidates are the children of the first level's kept voxels
+            parents[t] = set(map(tuple, (out.prune_coords[1][:, 1:] // 2).unique(dim=0).tolist()))
+            kept0 = out.prune_coords[0][out.prune_logits[0] > t][:, 1:]
+            assert parents[t] == set(map(tuple, kept0.tolist()))
+    # the first level's logits come from the latent alone; a lower threshold keeps a superset of its voxels
+    assert torch.equal(first[1.0], first[-1.0])
+    assert parents[1.0] <= parents[0.0] <= parents[-1.0] and len(parents[1.0]) < len(parents[-1.0])
+    with pytest.raises(ValueError, match="keep_logit"):
+        dec.keep_logit = "low"
+        dec(z)

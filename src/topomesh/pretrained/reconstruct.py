@@ -33,6 +33,7 @@ from topomesh.metrics import MetricSettings, evaluate
 from topomesh.metrics.knn import nearest
 from topomesh.metrics.sampling import sample_surface
 from topomesh.models.autoencoder import MeshAutoencoder
+from topomesh.models.decoder.base import check_keep_logit
 from topomesh.models.decoder.output import DecodedShape
 from topomesh.models.sparse.tensor import SparseVoxelTensor
 from topomesh.pretrained.closing import close_decoded
@@ -178,7 +179,7 @@ def _turned_input(verts: np.ndarray, faces: np.ndarray, rot: np.ndarray, folder:
 @torch.no_grad()
 def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None = None, device=None,
                 metrics: bool = False, close: bool = True, samples: int | None = None,
-                turn: Sequence[float] | None = None) -> Reconstruction:
+                turn: Sequence[float] | None = None, keep_logit: float | None = None) -> Reconstruction:
     """Reconstruct the mesh file ``path`` through ``model`` (module docstring).
 
     Args:
@@ -193,6 +194,8 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
             centre and turn the output mesh back (``verts``; ``dmc``, ``remeshed`` and the latent stay on
             the turned grid). For weights trained only on turned parts (the shipped ones), which score
             flat faces on the axis planes, as most CAD files have them, much lower (docs/results.md).
+        keep_logit: the decoder's pruning threshold for this call (``FlexiDecoderBase``; default: the
+            model's own ``decoder.keep_logit``); lower keeps more voxels.
     Raises:
         MeshInputError for an unusable mesh; ValueError for a bad res or device. A network that decodes
         no surface gives an empty mesh (``Reconstruction.is_empty``), not an error.
@@ -214,12 +217,15 @@ def reconstruct(path, model: MeshAutoencoder, info: WeightsInfo, res: int | None
             sample, rec = prepare_input(turned, info, res, dev, samples)
     t1 = time.perf_counter()
     batch = collate_meshes([sample]).to(dev)
-    was_training = model.training
+    was_training, was_keep = model.training, model.decoder.keep_logit
     model.eval()
+    if keep_logit is not None:
+        model.decoder.keep_logit = check_keep_logit(keep_logit)
     try:
         out = model(batch.points, batch.normals, batch.batch, sample=False, training_mesh=False, res=res)
     finally:
         model.train(was_training)
+        model.decoder.keep_logit = was_keep
     _sync(dev)
     t2 = time.perf_counter()
     shape = out.decoded.shapes[0]

@@ -9,6 +9,7 @@ does not grow with the batch. The mesh geometry always runs in float32, outside 
 from __future__ import annotations
 
 import dataclasses
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Sequence
 
@@ -33,6 +34,13 @@ def _float32(device: torch.device):
 WEIGHT_CHANNELS = 8 + 12 + 1 + 24
 
 
+def check_keep_logit(value) -> float:
+    """``value`` as a float if it is a finite number (a ``keep_logit``), else ValueError."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"keep_logit must be a finite number, got {value!r}")
+    return float(value)
+
+
 class FlexiDecoderBase(nn.Module, ABC):
     """Trunk + a Linear head with ``field_channels + WEIGHT_CHANNELS`` outputs per voxel; subclasses
     turn the first ``field_channels`` into the corner field and extract the mesh.
@@ -42,18 +50,23 @@ class FlexiDecoderBase(nn.Module, ABC):
         delta_bound: corner deformation bound in voxels (tanh-bounded, < 0.5 keeps corners apart).
         batched_extraction: extract all grids of a batch at once, tiled (module docstring); an
             attribute that may change later.
+        keep_logit: where the decoder prunes by its own heads (no GT-guided ``keep_coords``), a child
+            voxel is kept when its keep logit exceeds this (0: probability 1/2; lower keeps more, which
+            closes holes where the heads were unsure). A decoding setting, not learnt; an attribute
+            that may change later (``pretrained.reconstruct`` does).
     """
 
     field_channels = 0
 
     def __init__(self, latent_channels: int = 8, channels: Sequence[int] = (128, 64, 32), depth: int = 2,
                  num_heads: int = 4, window_size: int = 64, delta_bound: float = 0.45,
-                 batched_extraction: bool = True):
+                 batched_extraction: bool = True, keep_logit: float = 0.0):
         super().__init__()
         if not 0 < delta_bound < 0.5:
             raise ValueError(f"delta_bound must lie in (0, 0.5) voxels, got {delta_bound}")
         self.delta_bound = delta_bound
         self.batched_extraction = bool(batched_extraction)
+        self.keep_logit = check_keep_logit(keep_logit)
         self.trunk = SparseUpsamplingTrunk(latent_channels, channels, depth, num_heads, window_size)
         self.head = nn.Linear(self.trunk.out_channels, self.field_channels + WEIGHT_CHANNELS)
 
@@ -97,7 +110,8 @@ class FlexiDecoderBase(nn.Module, ABC):
         if teacher is not None and len(teacher) != z.batch_size:
             raise ValueError(f"teacher needs one DMCGrid per batch grid ({z.batch_size}), got {len(teacher)}")
         training = self.training if training_mesh is None else training_mesh
-        x, logits, coords, ress = self.trunk(z, keep_coords, validate_keep=validate_keep)
+        x, logits, coords, ress = self.trunk(z, keep_coords, validate_keep=validate_keep,
+                                             keep_logit=check_keep_logit(self.keep_logit))
         if teacher is not None:
             bad = [b for b, g in enumerate(teacher) if g.res != x.res]
             if bad:

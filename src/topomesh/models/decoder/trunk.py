@@ -34,8 +34,9 @@ class PrunedUpsampleBlock(nn.Module):
         self.prune_head = nn.Sequential(nn.LayerNorm(out_channels), nn.Linear(out_channels, 1))
         self.refine = SparseResBlock(out_channels)
 
-    def forward(self, x: SparseVoxelTensor, keep_coords: torch.Tensor | None = None, validate: bool = True):
-        """keep_coords: (K, 4) voxels to keep at 2 res (GT-guided), or None to keep logit > 0;
+    def forward(self, x: SparseVoxelTensor, keep_coords: torch.Tensor | None = None, validate: bool = True,
+                keep_logit: float = 0.0):
+        """keep_coords: (K, 4) voxels to keep at 2 res (GT-guided), or None to keep logit > ``keep_logit``;
         ``validate`` checks them (a device sync and a sort; skip it for sets built by ``gt_voxel_pyramid``).
 
         Returns:
@@ -45,7 +46,7 @@ class PrunedUpsampleBlock(nn.Module):
         ch = self.up(x)
         logits = self.prune_head(ch.feats).squeeze(1).float()  # float32 for the loss under autocast
         if keep_coords is None:
-            keep = logits > 0
+            keep = logits > keep_logit
         else:
             if validate:
                 validate_voxel_coords(keep_coords, ch.res)
@@ -76,9 +77,10 @@ class SparseUpsamplingTrunk(nn.Module):
         self.blocks = nn.ModuleList(PrunedUpsampleBlock(a, b) for a, b in pairwise(channels))
 
     def forward(self, z: SparseVoxelTensor, keep_coords: Sequence[torch.Tensor] | None = None,
-                validate_keep: bool = True):
+                validate_keep: bool = True, keep_logit: float = 0.0):
         """keep_coords: None, or one (K_l, 4) voxel set per upsampling level (coarse to fine);
-        validate_keep: check them (``PrunedUpsampleBlock``).
+        validate_keep: check them (``PrunedUpsampleBlock``); keep_logit: without keep_coords, the keep
+        logit a child must exceed.
 
         Returns (features at the output res, per-level logits, per-level child coords, per-level res)."""
         if z.channels != self.latent_channels:
@@ -89,7 +91,7 @@ class SparseUpsamplingTrunk(nn.Module):
         x = self.transformer(z.replace(self.inp(z.feats)))
         logits, coords, ress = [], [], []
         for i, block in enumerate(self.blocks):
-            x, lg, cc = block(x, None if keep_coords is None else keep_coords[i], validate_keep)
+            x, lg, cc = block(x, None if keep_coords is None else keep_coords[i], validate_keep, keep_logit)
             logits.append(lg)
             coords.append(cc)
             ress.append(x.res)
