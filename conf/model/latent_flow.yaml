@@ -18,6 +18,8 @@ trained_stages: [structure, latent]  # a stage left out is frozen (e.g. a new st
 threshold: 0.0          # of the sampled occupancy signal (-1 empty, +1 occupied)
 min_component: 0        # sampled structures drop 26-connected components smaller than this (0: none)
 structure_target: shell # stage 1 models the latent voxels (shell) or their filled solid (solid: closed walls)
+image: null             # image conditioning: {size, dim, channels} of its encoder (generation.image_cond); null: none
+image_dropout: null     # probability of an item's image being dropped (null: label_dropout)
 # test: sampling and evaluation (per class against the test split; generation.evaluate)
 sample_steps: 25
 sample_cfg: 3.0

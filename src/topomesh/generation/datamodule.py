@@ -30,6 +30,7 @@ from topomesh.data import manifest as mf
 from topomesh.data.datamodule import EpochShuffleSampler, MeshDataModule, ResumableLoader
 from topomesh.data.procedural import FAMILIES
 from topomesh.data.sources import DataSourceError
+from topomesh.generation.image_cond import depth_images
 from topomesh.generation.latent_cache import (
     EncodeSettings,
     cache_identity,
@@ -67,6 +68,13 @@ class LatentBatch:
 
     def __len__(self) -> int:
         return len(self.ids)
+
+    def depth_images(self, size: int) -> torch.Tensor:
+        """(B, 1, size, size) depth images of the items' reference clouds (``image_cond.depth_image``),
+        on the CPU: the conditioning images of the image option."""
+        if len(self.ref_points) != len(self.ids):
+            raise ValueError("this batch carries no reference clouds to draw the depth images from")
+        return depth_images(self.ref_points, size)
 
     def to(self, device, non_blocking: bool = False) -> LatentBatch:
         return LatentBatch(self.ids, self.labels.to(device, non_blocking=non_blocking),

@@ -20,6 +20,7 @@ import torch
 from torch import nn
 
 from topomesh.generation import flow
+from topomesh.generation.image_cond import ImageEncoder
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import (
     StructureFlow,
@@ -70,11 +71,15 @@ class LatentGenerator(nn.Module):
         structure_target: what stage 1 models, ``"shell"`` (the latent voxels themselves) or ``"solid"``
             (the shell with its enclosed cavity filled, ``structure.fill_enclosed``; a sample's voxels are
             its boundary layer, ``structure.solid_shell``, which has no gaps in its walls).
+        image_encoder: the option of image conditioning (``image_cond.ImageEncoder``; None: none). Both
+            networks then take its features (``image_dim`` = its ``dim``); an item without an image
+            gets zero features, the "no image" condition, as in classifier-free guidance.
     """
 
     def __init__(self, structure: StructureFlow, dit: SparseLatentDiT, classes: Sequence[str],
                  latent_mean: Sequence[float], latent_std: Sequence[float], latent_res: int, res: int,
-                 threshold: float = 0.0, min_component: int = 0, structure_target: str = "shell"):
+                 threshold: float = 0.0, min_component: int = 0, structure_target: str = "shell",
+                 image_encoder: ImageEncoder | None = None):
         super().__init__()
         if min_component < 0:
             raise ValueError(f"min_component must be >= 0, got {min_component}")
@@ -82,16 +87,21 @@ class LatentGenerator(nn.Module):
         classes = [str(c) for c in classes]
         if len(set(classes)) != len(classes):
             raise ValueError(f"class names must be unique, got {classes}")
+        image_dim = 0 if image_encoder is None else image_encoder.dim
         for name, net in (("structure", structure), ("dit", dit)):
             if net.cond.num_classes != len(classes):
                 raise ValueError(f"the {name} network has {net.cond.num_classes} classes, the generator "
                                  f"{len(classes)}")
+            if net.cond.image_dim != image_dim:
+                raise ValueError(f"the {name} network takes image features of width {net.cond.image_dim}, "
+                                 f"the generator's image encoder gives {image_dim}")
         mean = torch.as_tensor(latent_mean, dtype=torch.float32)
         std = torch.as_tensor(latent_std, dtype=torch.float32)
         if mean.shape != (dit.latent_channels,) or std.shape != mean.shape or not bool((std > 0).all()):
             raise ValueError(f"latent_mean and latent_std must be ({dit.latent_channels},) with std > 0")
         structure.check_res(latent_res)
         self.structure, self.dit, self.classes = structure, dit, classes
+        self.image_encoder = image_encoder
         self.latent_res, self.res, self.threshold = int(latent_res), int(res), float(threshold)
         self.min_component = int(min_component)
         self.register_buffer("latent_mean", mean)
@@ -115,6 +125,21 @@ class LatentGenerator(nn.Module):
             raise UnknownClassError(f"unknown class {name!r}; known classes: {', '.join(self.classes) or '(none)'}")
         return self.classes.index(name)
 
+    @property
+    def image_size(self) -> int | None:
+        """The side of the conditioning images (``image_cond.depth_image``), None without image conditioning."""
+        return None if self.image_encoder is None else self.image_encoder.size
+
+    def image_features(self, images: torch.Tensor | None, count: int) -> torch.Tensor | None:
+        """(B, image_dim) features of (B, 1, S, S) images for ``count`` items; None for no images."""
+        if images is None:
+            return None
+        if self.image_encoder is None:
+            raise ValueError("this generator was trained without image conditioning: pass no images")
+        if images.shape[0] != count:
+            raise ValueError(f"need one image per item ({count}), got {images.shape[0]}")
+        return self.image_encoder(images.to(self.latent_mean.device))
+
     def normalize(self, feats: torch.Tensor) -> torch.Tensor:
         return (feats - self.latent_mean) / self.latent_std
 
@@ -133,7 +158,8 @@ class LatentGenerator(nn.Module):
     def losses(self, coords: torch.Tensor, feats: torch.Tensor, labels: torch.Tensor, latent_res: int, *,
                label_dropout: float = 0.1, t_sampling: str = "logit_normal",
                generator: torch.Generator | None = None,
-               stages: Sequence[str] = STAGES) -> dict[str, torch.Tensor]:
+               stages: Sequence[str] = STAGES, images: torch.Tensor | None = None,
+               image_dropout: float | None = None) -> dict[str, torch.Tensor]:
         """Flow-matching losses of both stages on a batch of latents.
 
         Args:
@@ -141,6 +167,9 @@ class LatentGenerator(nn.Module):
             labels: (B,) int64 class labels (``null_label`` for unlabelled items).
             latent_res: R of the latent grid.
             stages: the stages whose loss is computed; a stage left out gets a zero loss and no forward pass.
+            images: (B, 1, S, S) conditioning images (image conditioning only), or None.
+            image_dropout: probability of an item's image being dropped (zero features), drawn apart
+                from the label's; default ``label_dropout``.
         Returns:
             {"structure": scalar, "latent": scalar}.
         """
@@ -149,38 +178,50 @@ class LatentGenerator(nn.Module):
             raise ValueError(f"unknown generator stages {bad}; the stages are {list(STAGES)}")
         b, dev = labels.shape[0], labels.device
         lab = self.drop_labels(labels, label_dropout, generator)
+        img = self.image_features(images, b)
+        if img is not None:
+            p = label_dropout if image_dropout is None else float(image_dropout)
+            u = torch.rand((b,), generator=generator) if generator is not None else torch.rand((b,))
+            img = img * (u.to(dev) >= p).to(img.dtype)[:, None]
         zero = torch.zeros((), device=dev)
         # the random draws happen for both stages either way, so a stage's noise does not depend on the other
         x0 = occupancy_signal(structure_volume(occupancy_grid(coords, b, latent_res), self.structure_target))
         t = flow.sample_t(b, dev, t_sampling, generator=generator)
         eps = flow.randn(x0.shape, generator, dev)
-        structure = flow.flow_matching_loss(lambda x, tt: self.structure(x, tt, lab), x0, t, eps) \
+        structure = flow.flow_matching_loss(lambda x, tt: self.structure(x, tt, lab, img), x0, t, eps) \
             if "structure" in stages else zero
         z = SparseVoxelTensor(coords, self.normalize(feats.float()), latent_res, b, validate=False)
         tz = flow.sample_t(b, dev, t_sampling, generator=generator)
         eps_z = flow.randn(z.feats.shape, generator, dev)
-        latent = flow.flow_matching_loss(lambda f, tt: self.dit(z.replace(f), tt, lab), z.feats, tz, eps_z,
+        latent = flow.flow_matching_loss(lambda f, tt: self.dit(z.replace(f), tt, lab, img), z.feats, tz, eps_z,
                                          t_index=z.batch) if "latent" in stages else zero
         return {"structure": structure, "latent": latent}
 
     # -- sampling ----------------------------------------------------------------------------------
 
-    def _structure_velocity(self, labels: torch.Tensor, cfg: float):
-        guide = cfg != 1.0 and bool((labels != self.null_label).any())
+    def _guidance(self, labels: torch.Tensor, image: torch.Tensor | None, cfg: float):
+        """(guide, labels of both passes, image features of both passes): the unconditional pass has the
+        "no class" label and no image."""
+        guide = cfg != 1.0 and (bool((labels != self.null_label).any()) or image is not None)
         null = torch.full_like(labels, self.null_label)
+        both_img = None if image is None else torch.cat((image, torch.zeros_like(image)))
+        return guide, torch.cat((labels, null)), both_img
+
+    def _structure_velocity(self, labels: torch.Tensor, cfg: float, image: torch.Tensor | None = None):
+        guide, both_labels, both_img = self._guidance(labels, image, cfg)
 
         def velocity(x, t):
             if not guide:
-                return self.structure(x, t, labels)
-            v = self.structure(torch.cat((x, x)), torch.cat((t, t)), torch.cat((labels, null)))
+                return self.structure(x, t, labels, image)
+            v = self.structure(torch.cat((x, x)), torch.cat((t, t)), both_labels, both_img)
             return flow.guided(*v.chunk(2), cfg)
 
         return velocity
 
-    def _latent_velocity(self, z: SparseVoxelTensor, labels: torch.Tensor, cfg: float):
-        guide = cfg != 1.0 and bool((labels != self.null_label).any())
+    def _latent_velocity(self, z: SparseVoxelTensor, labels: torch.Tensor, cfg: float,
+                         image: torch.Tensor | None = None):
+        guide, both_labels, both_img = self._guidance(labels, image, cfg)
         b = z.batch_size
-        null = torch.full_like(labels, self.null_label)
         if guide:  # the unconditional copy of every grid, as grids B .. 2B - 1 of one batch
             shifted = z.coords.clone()
             shifted[:, 0] += b
@@ -189,8 +230,8 @@ class LatentGenerator(nn.Module):
 
         def velocity(f, t):
             if not guide:
-                return self.dit(z.replace(f), t, labels)
-            v = self.dit(both.replace(torch.cat((f, f))), torch.cat((t, t)), torch.cat((labels, null)))
+                return self.dit(z.replace(f), t, labels, image)
+            v = self.dit(both.replace(torch.cat((f, f))), torch.cat((t, t)), both_labels, both_img)
             return flow.guided(*v.chunk(2), cfg)
 
         return velocity
@@ -198,35 +239,39 @@ class LatentGenerator(nn.Module):
     @torch.no_grad()
     def sample_structure(self, labels: torch.Tensor, latent_res: int | None = None, steps: int = 25,
                          cfg: float = 3.0, shift: float = 1.0,
-                         generators: Sequence[torch.Generator] | None = None) -> torch.Tensor:
+                         generators: Sequence[torch.Generator] | None = None,
+                         image: torch.Tensor | None = None) -> torch.Tensor:
         """Sampled voxel sets for labels (B,): (N, 4) int64 (batch, x, y, z), unique, sorted, in
-        [0, latent_res). ``generators``: one CPU generator per item (its noise), or None."""
+        [0, latent_res). ``generators``: one CPU generator per item (its noise), or None. ``image``:
+        (B, image_dim) image features (``image_features``), or None."""
         r = self.latent_res if latent_res is None else int(latent_res)
         self.structure.check_res(r)
         noise = _item_noise([(1, 1, r, r, r)] * labels.shape[0], generators, labels.device)
-        x = flow.euler_sample(self._structure_velocity(labels, cfg), noise, steps, shift)
+        x = flow.euler_sample(self._structure_velocity(labels, cfg, image), noise, steps, shift)
         occ = structure_occupancy((x > self.threshold).float(), self.structure_target)
         return drop_small_components(signal_to_coords(occ, 0.5), r, self.min_component)
 
     @torch.no_grad()
     def sample_features(self, coords: torch.Tensor, labels: torch.Tensor, latent_res: int | None = None,
                         steps: int = 25, cfg: float = 3.0, shift: float = 1.0,
-                        generators: Sequence[torch.Generator] | None = None) -> torch.Tensor:
+                        generators: Sequence[torch.Generator] | None = None,
+                        image: torch.Tensor | None = None) -> torch.Tensor:
         """Sampled latents (N, C) in the VAE's scale on the voxels ``coords`` (N, 4), sorted by batch
-        index, for labels (B,)."""
+        index, for labels (B,) and image features (B, image_dim) or None."""
         r = self.latent_res if latent_res is None else int(latent_res)
         b = labels.shape[0]
         counts = torch.bincount(coords[:, 0].cpu(), minlength=b).tolist()
         noise = _item_noise([(n, self.latent_channels) for n in counts], generators, labels.device)
         z = SparseVoxelTensor(coords, noise, r, b, validate=False)
-        f = flow.euler_sample(self._latent_velocity(z, labels, cfg), noise, steps, shift, batch_size=b)
+        f = flow.euler_sample(self._latent_velocity(z, labels, cfg, image), noise, steps, shift, batch_size=b)
         return self.denormalize(f)
 
     @torch.no_grad()
     def sample(self, num: int, class_name: str | None = None, *, steps: int = 25, cfg: float = 3.0,
                seed: int = 0, latent_res: int | None = None, batch_size: int = 64, shift: float = 1.0,
-               structure_steps: int | None = None) -> list[GeneratedLatent]:
-        """``num`` latents of class ``class_name`` (None: unconditional), computed on this module's device.
+               structure_steps: int | None = None, images: torch.Tensor | None = None) -> list[GeneratedLatent]:
+        """``num`` latents of class ``class_name`` (None: unconditional), computed on this module's device;
+        with ``images`` ((num, 1, S, S), image conditioning only), sample k is conditioned on image k too.
 
         Item k's noise comes from a CPU generator seeded with ``(seed, k)``, so a seed gives the same
         shapes on every device (up to floating-point differences) and for every ``batch_size``.
@@ -240,6 +285,10 @@ class LatentGenerator(nn.Module):
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         label = self.label_id(class_name)
+        if images is not None:
+            self.image_features(images[:1], 1)  # refuses images to a generator without the option
+            if images.shape[0] != num:
+                raise ValueError(f"need one image per sample ({num}), got {images.shape[0]}")
         dev = self.latent_mean.device
         r = self.latent_res if latent_res is None else int(latent_res)
         out: list[GeneratedLatent] = []
@@ -250,8 +299,9 @@ class LatentGenerator(nn.Module):
                 b = min(batch_size, num - start)
                 gens = _item_generators(seed, start, b)
                 labels = torch.full((b,), label, dtype=torch.long, device=dev)
-                coords = self.sample_structure(labels, r, structure_steps or steps, cfg, shift, gens)
-                feats = self.sample_features(coords, labels, r, steps, cfg, shift, gens)
+                img = None if images is None else self.image_features(images[start:start + b], b)
+                coords = self.sample_structure(labels, r, structure_steps or steps, cfg, shift, gens, img)
+                feats = self.sample_features(coords, labels, r, steps, cfg, shift, gens, img)
                 for k in range(b):
                     m = coords[:, 0] == k
                     out.append(GeneratedLatent(coords[m, 1:].cpu(), feats[m].float().cpu(), class_name, r))
@@ -302,7 +352,8 @@ class LatentGenerator(nn.Module):
                 "latent_std": [float(v) for v in self.latent_std.cpu()],
                 "latent_res": self.latent_res, "res": self.res, "threshold": self.threshold,
                 **({"min_component": self.min_component} if self.min_component else {}),
-                **({"structure_target": self.structure_target} if self.structure_target != "shell" else {})}
+                **({"structure_target": self.structure_target} if self.structure_target != "shell" else {}),
+                **({"image": self.image_encoder.spec()} if self.image_encoder is not None else {})}
 
 
 def _item_generators(seed: int, start: int, count: int) -> list[torch.Generator]:
@@ -329,4 +380,5 @@ def build_generator(spec: dict) -> LatentGenerator:
     return LatentGenerator(StructureFlow(**spec["structure"]), SparseLatentDiT(**spec["dit"]), spec["classes"],
                            spec["latent_mean"], spec["latent_std"], spec["latent_res"], spec["res"],
                            spec.get("threshold", 0.0), spec.get("min_component", 0),
-                           spec.get("structure_target", "shell"))
+                           spec.get("structure_target", "shell"),
+                           ImageEncoder(**spec["image"]) if spec.get("image") else None)

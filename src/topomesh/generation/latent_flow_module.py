@@ -33,6 +33,7 @@ import torch
 from topomesh.generation.datamodule import LatentBatch
 from topomesh.generation.evaluate import REPORTED, Reference, evaluate_generator
 from topomesh.generation.generator import STAGE_MODULES, STAGES, GeneratedLatent, LatentGenerator
+from topomesh.generation.image_cond import ImageEncoder
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import StructureFlow
 from topomesh.generation.weights import CKPT_KEY
@@ -52,6 +53,10 @@ class LatentFlowModule(L.LightningModule):
             and its loss not computed in training (for example a new structure stage beside a trained
             feature stage).
         threshold: of the sampled occupancy signal.  min_component, structure_target: ``LatentGenerator``'s.
+        image: None, or the ``image_cond.ImageEncoder`` arguments (size, dim, channels) of the image
+            conditioning option: every item is then conditioned on the depth image of its reference cloud
+            too (``LatentBatch.depth_images``), dropped with probability ``image_dropout`` (default:
+            ``label_dropout``).
         sample_steps, sample_cfg, sample_shift: sampling in test.
         test_samples: shapes sampled per class in test (None: as many as its test items).
         test_points: points per shape for the metrics.  test_baseline: also score training shapes
@@ -71,7 +76,7 @@ class LatentFlowModule(L.LightningModule):
                  sample_shift: float = 1.0,
                  test_samples: int | None = None, test_points: int = 2048, test_baseline: bool = True,
                  test_stage2: bool = False, render_size: int = 128, decode_batch_size: int = 16, seed: int = 0,
-                 export: bool = True):
+                 export: bool = True, image: Mapping | None = None, image_dropout: float | None = None):
         super().__init__()
         if not 0.0 <= label_dropout <= 1.0:
             raise ValueError(f"label_dropout must be in [0, 1], got {label_dropout}")
@@ -84,10 +89,15 @@ class LatentFlowModule(L.LightningModule):
             if clash:
                 raise ValueError(f"model.{name} must not set {clash}: they come from the data")
         n = len(classes)
-        self.generator = LatentGenerator(StructureFlow(n, **structure),
-                                         SparseLatentDiT(n, int(latent_channels), **dit), list(classes),
+        encoder = None if not image else ImageEncoder(**dict(image))
+        dim = {} if encoder is None else {"image_dim": encoder.dim}
+        self.generator = LatentGenerator(StructureFlow(n, **structure, **dim),
+                                         SparseLatentDiT(n, int(latent_channels), **dit, **dim), list(classes),
                                          latent_mean, latent_std, int(latent_res), int(res), threshold,
-                                         int(min_component), structure_target)
+                                         int(min_component), structure_target, encoder)
+        if image_dropout is not None and not 0.0 <= image_dropout <= 1.0:
+            raise ValueError(f"image_dropout must be in [0, 1], got {image_dropout}")
+        self.image_dropout = None if image_dropout is None else float(image_dropout)
         self.vae_identity = dict(vae or {})
         self.optimizer_factory, self.scheduler_factory = optimizer, scheduler
         self.scheduler_interval = scheduler_interval
@@ -117,9 +127,12 @@ class LatentFlowModule(L.LightningModule):
 
     def _losses(self, batch: LatentBatch, generator: torch.Generator | None = None,
                 stages: Sequence[str] = STAGES) -> dict[str, torch.Tensor]:
+        size = self.generator.image_size
+        images = None if size is None else batch.depth_images(size).to(batch.labels.device)
         terms = self.generator.losses(batch.coords, batch.feats, batch.labels, batch.latent_res,
                                       label_dropout=self.label_dropout, t_sampling=self.t_sampling,
-                                      generator=generator, stages=stages)
+                                      generator=generator, stages=stages, images=images,
+                                      image_dropout=self.image_dropout)
         terms["total"] = self.structure_weight * terms["structure"] + self.latent_weight * terms["latent"]
         return terms
 

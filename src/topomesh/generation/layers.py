@@ -26,31 +26,46 @@ def timestep_embedding(t: torch.Tensor, dim: int, max_period: float = 10000.0) -
 
 
 class Conditioning(nn.Module):
-    """Condition vector (B, channels) of times (B,) and class labels (B,) int64.
+    """Condition vector (B, channels) of times (B,), class labels (B,) int64 and, with ``image_dim``,
+    image features (B, image_dim) (``image_cond.ImageEncoder``).
 
     Label ``num_classes`` is the "no class" token: the unconditional model of classifier-free
-    guidance, and the only label when ``num_classes`` is 0.
+    guidance, and the only label when ``num_classes`` is 0. Zero image features (or none) are the
+    "no image" condition. The image projection starts at zero, so adding it to a trained network
+    leaves that network's outputs as they were until it trains.
     """
 
-    def __init__(self, channels: int, num_classes: int, freq_dim: int = 256):
+    def __init__(self, channels: int, num_classes: int, freq_dim: int = 256, image_dim: int = 0):
         super().__init__()
-        if num_classes < 0:
-            raise ValueError(f"num_classes must be >= 0, got {num_classes}")
-        self.num_classes, self.freq_dim = num_classes, freq_dim
+        if num_classes < 0 or image_dim < 0:
+            raise ValueError(f"num_classes and image_dim must be >= 0, got {num_classes} and {image_dim}")
+        self.num_classes, self.freq_dim, self.image_dim = num_classes, freq_dim, int(image_dim)
         self.time_mlp = nn.Sequential(nn.Linear(freq_dim, channels), nn.SiLU(), nn.Linear(channels, channels))
         self.class_embed = nn.Embedding(num_classes + 1, channels)
+        self.image_proj = None
+        if image_dim:
+            self.image_proj = nn.Linear(image_dim, channels)
+            nn.init.zeros_(self.image_proj.weight)
+            nn.init.zeros_(self.image_proj.bias)
 
     @property
     def null_label(self) -> int:
         return self.num_classes
 
-    def forward(self, t: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
+    def forward(self, t: torch.Tensor, labels: torch.Tensor, image: torch.Tensor | None = None) -> torch.Tensor:
         if labels.shape != t.shape:
             raise ValueError(f"need one label per time, got labels {tuple(labels.shape)} and t {tuple(t.shape)}")
         if labels.numel() and (int(labels.min()) < 0 or int(labels.max()) > self.num_classes):
             raise ValueError(f"labels must lie in [0, {self.num_classes}] ({self.num_classes} = no class)")
         emb = self.time_mlp(timestep_embedding(t, self.freq_dim).to(self.class_embed.weight.dtype))
-        return emb + self.class_embed(labels)
+        emb = emb + self.class_embed(labels)
+        if image is None:
+            return emb
+        if self.image_proj is None:
+            raise ValueError("this network was built without image conditioning (image_dim 0)")
+        if image.shape != (t.shape[0], self.image_dim):
+            raise ValueError(f"need ({t.shape[0]}, {self.image_dim}) image features, got {tuple(image.shape)}")
+        return emb + self.image_proj(image.to(emb.dtype))
 
 
 class AdaLNBlock(nn.Module):

@@ -201,11 +201,12 @@ class StructureFlow(nn.Module):
         channels, depth, num_heads, mlp_ratio: the transformer.  patch_size: p.
         pos_freqs: Fourier octaves of the positions.
         conv_blocks, conv_channels: the full-resolution refinement (``ConvRefine``; 0 blocks: none).
+        image_dim: width of the image features it may be conditioned on (0: none; ``Conditioning``).
     """
 
     def __init__(self, num_classes: int, channels: int = 128, depth: int = 4, num_heads: int = 4,
                  patch_size: int = 2, mlp_ratio: float = 4.0, pos_freqs: int = 6, conv_blocks: int = 0,
-                 conv_channels: int = 32):
+                 conv_channels: int = 32, image_dim: int = 0):
         super().__init__()
         if patch_size < 1:
             raise ValueError(f"patch_size must be >= 1, got {patch_size}")
@@ -216,12 +217,14 @@ class StructureFlow(nn.Module):
                       "pos_freqs": int(pos_freqs)}
         if conv_blocks:  # files written before the refinement existed keep their spec
             self._spec.update(conv_blocks=int(conv_blocks), conv_channels=int(conv_channels))
+        if image_dim:
+            self._spec.update(image_dim=int(image_dim))
         self.patch_size = patch_size
         tokens_in = patch_size ** 3
         self.embed = nn.Linear(tokens_in, channels)
         self.pos = FourierFeatures(3, pos_freqs)
         self.pos_proj = nn.Linear(self.pos.out_dim, channels)
-        self.cond = Conditioning(channels, num_classes)
+        self.cond = Conditioning(channels, num_classes, image_dim=image_dim)
         self.attn = nn.ModuleList(SelfAttention(channels, num_heads) for _ in range(depth))
         self.blocks = nn.ModuleList(AdaLNBlock(channels, channels, mlp_ratio) for _ in range(depth))
         self.final = FinalLayer(channels, channels, tokens_in)
@@ -239,15 +242,17 @@ class StructureFlow(nn.Module):
         if res % self.patch_size:
             raise ValueError(f"the structure grid resolution {res} is not divisible by patch_size {self.patch_size}")
 
-    def forward(self, x: torch.Tensor, t: torch.Tensor, labels: torch.Tensor) -> torch.Tensor:
-        """x (B, 1, R, R, R) signal at times t (B,) with labels (B,) -> velocity (B, 1, R, R, R)."""
+    def forward(self, x: torch.Tensor, t: torch.Tensor, labels: torch.Tensor,
+                image: torch.Tensor | None = None) -> torch.Tensor:
+        """x (B, 1, R, R, R) signal at times t (B,) with labels (B,) and image features (B, image_dim)
+        or None -> velocity (B, 1, R, R, R)."""
         if x.dim() != 5 or x.shape[1] != 1 or not (x.shape[2] == x.shape[3] == x.shape[4]):
             raise ValueError(f"expected a (B, 1, R, R, R) signal, got {tuple(x.shape)}")
         r, p = x.shape[2], self.patch_size
         self.check_res(r)
         n = r // p
         h = self.embed(patchify(x, p)) + self.pos_proj(self.pos(patch_centres(n, x.device)))[None]
-        c = self.cond(t, labels)
+        c = self.cond(t, labels, image)
         for attn, blk in zip(self.attn, self.blocks, strict=True):
             h = blk(h, c, attn)
         v = unpatchify(self.final(h, c), 1, p, n)
