@@ -140,3 +140,59 @@ def test_a_run_with_no_surface_exits_1(tmp_path, capsys):
     assert "every sample decoded to no surface" in capsys.readouterr().err
     rows = json.loads((tmp_path / "out" / "samples.json").read_text())["samples"]
     assert [r["latent_voxels"] for r in rows] == [0, 0]
+
+
+@pytest.fixture(scope="module")
+def image_weights(tmp_path_factory):
+    """A small random generator with the image option (16 x 16 depth images), on the shipped VAE's latents."""
+    from topomesh.generation.image_cond import ImageEncoder
+
+    vae, _ = load_autoencoder()
+    torch.manual_seed(0)
+    gen = LatentGenerator(StructureFlow(2, 16, 1, 2, 2, 2.0, 2, image_dim=8),
+                          SparseLatentDiT(2, 8, 16, 1, 2, 64, 2.0, 2, image_dim=8), ["box", "tube"],
+                          [0.0] * 8, [1.0] * 8, 4, 16, image_encoder=ImageEncoder(16, 8, 4))
+    with torch.no_grad():
+        gen.structure.final.out.bias.fill_(-0.5)
+    path = tmp_path_factory.mktemp("gen") / "g_image.pt"
+    save_generator(path, gen, {"state_sha256": vae_digest(vae), "file": DEFAULT_WEIGHTS.name})
+    return path
+
+
+def test_image_conditioned_run_writes_its_condition_and_reads_it_back(tmp_path, capsys, image_weights):
+    from topomesh.generation.condition_input import condition_image
+    from topomesh.pretrained import load_autoencoder as load_vae
+
+    box = tmp_path / "box.obj"
+    trimesh.creation.box(extents=(1.0, 0.5, 0.3)).export(box)
+    out = tmp_path / "out"
+    assert main([str(out), "--weights", str(image_weights), "--class", "box", "--num", "2", "--steps", "2",
+                 "--image", str(box), "--no-render"]) == 0
+    summary = json.loads((out / "samples.json").read_text())
+    assert summary["image"] == str(box) and len(summary["samples"]) == 2
+    # condition.png holds the box's image, as the training items got theirs; it reads back to within a grey level
+    want = condition_image(box, 16, load_vae()[1], 16)
+    back = condition_image(out / "condition.png", 16)
+    assert back.shape == want.shape == (1, 16, 16) and float((want > 0).float().sum()) > 10
+    assert float((back - want).abs().max()) <= 0.5 / 255 + 1e-6
+    capsys.readouterr()
+    assert main([str(tmp_path / "again"), "--weights", str(image_weights), "--num", "1", "--steps", "1",
+                 "--image", str(out / "condition.png"), "--no-render"]) == 0
+
+
+def test_bad_images_exit_2(tmp_path, capsys, weights, image_weights):
+    box = tmp_path / "box.obj"
+    trimesh.creation.box().export(box)
+    assert main([str(tmp_path / "o"), "--weights", str(weights), "--image", str(box)]) == 2
+    assert "trained without image conditioning" in one_error_line(capsys)
+    assert main([str(tmp_path / "o"), "--weights", str(image_weights), "--image", str(tmp_path / "none.obj")]) == 2
+    assert "--image: file not found" in one_error_line(capsys)
+    (tmp_path / "notes.txt").write_text("not an image")
+    assert main([str(tmp_path / "o"), "--weights", str(image_weights), "--image", str(tmp_path / "notes.txt")]) == 2
+    assert "unsupported --image type" in one_error_line(capsys)
+    (tmp_path / "broken.png").write_bytes(b"not a png")
+    assert main([str(tmp_path / "o"), "--weights", str(image_weights), "--image", str(tmp_path / "broken.png")]) == 2
+    assert "not a readable image" in one_error_line(capsys)
+    (tmp_path / "empty.obj").write_text("# nothing\n")
+    assert main([str(tmp_path / "o"), "--weights", str(image_weights), "--image", str(tmp_path / "empty.obj")]) == 2
+    assert "--image:" in one_error_line(capsys)

@@ -8,8 +8,11 @@ to the data, and slower) unless ``--weights`` names another, decodes them with
 the Topo-VAE whose latents it learnt (the shipped one unless ``--vae``; another VAE is refused) into
 watertight meshes, and writes ``OUT_DIR/<class>_<k>.obj`` (in [-1, 1]³), a grid of renders
 ``OUT_DIR/grid.png`` and ``OUT_DIR/samples.json`` (per mesh: voxels, faces, watertight; timings).
-``--list-classes`` prints the generator's classes. Bad arguments exit with status 2 and one line on
-stderr; a run whose every sample decodes to no surface exits with 1.
+``--list-classes`` prints the generator's classes. ``--image FILE`` (generators trained with the image
+option, ``generation.image_cond``) conditions every sample on the depth image of FILE too: a mesh, drawn
+as a training item's image, or a depth PNG such as the ``OUT_DIR/condition.png`` that such a run
+writes. Bad arguments exit with status 2 and one line on stderr; a run whose every sample decodes to no
+surface exits with 1.
 """
 
 from __future__ import annotations
@@ -41,6 +44,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--batch-size", type=int, default=64, help="shapes sampled and decoded per batch (default 64)")
     ap.add_argument("--threads", type=int, default=None,
                     help="torch CPU threads (default: torch's; 1 is much faster on a small or shared CPU)")
+    ap.add_argument("--image", default=None,
+                    help="condition on this mesh's depth image (or a depth PNG); image-conditioned generators only")
     ap.add_argument("--no-render", action="store_true", help="skip grid.png")
     ap.add_argument("--list-classes", action="store_true", help="print the generator's classes and exit")
     return ap.parse_args(argv)
@@ -62,7 +67,7 @@ def _check_numbers(args) -> str | None:
         return f"--batch-size must be >= 1, got {args.batch_size}"
     if args.threads is not None and args.threads < 1:
         return f"--threads must be >= 1, got {args.threads}"
-    for flag, path in (("--weights", args.weights), ("--vae", args.vae)):
+    for flag, path in (("--weights", args.weights), ("--vae", args.vae), ("--image", args.image)):
         if path is not None and not Path(path).is_file():
             return f"{flag}: file not found: {path}"
     return None
@@ -77,6 +82,7 @@ def main(argv=None) -> int:
         return _fail(bad)
     import torch
 
+    from topomesh.generation.condition_input import condition_image, image_png
     from topomesh.generation.decode import decode_latents
     from topomesh.generation.evaluate import render_grid
     from topomesh.generation.generator import UnknownClassError
@@ -117,11 +123,22 @@ def main(argv=None) -> int:
         return _fail(f"bad VAE weights: {exc}")
     except ValueError as exc:
         return _fail(str(exc))
+    images = None
+    if args.image is not None:
+        if gen.image_size is None:
+            return _fail(f"--image: the generator {info.path.name} was trained without image conditioning")
+        try:
+            image = condition_image(args.image, gen.image_size, vinfo, info.res)
+        except ValueError as exc:  # MeshInputError too
+            return _fail(f"--image: {exc}")
+        images = image[None].expand(args.num, *image.shape)
     out = Path(args.out_dir)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         return _fail(f"cannot create {out}: {exc}")
+    if images is not None:
+        atomic_write(out / "condition.png", image_png(image))
 
     def sync():
         if dev.type == "cuda":
@@ -129,7 +146,7 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     latents = gen.sample(args.num, args.class_name, steps=args.steps, cfg=args.cfg, seed=args.seed,
-                         batch_size=args.batch_size)
+                         batch_size=args.batch_size, images=images)
     sync()
     t1 = time.perf_counter()
     meshes = decode_latents(vae, latents, batch_size=args.batch_size)
@@ -147,7 +164,8 @@ def main(argv=None) -> int:
     if not args.no_render:
         atomic_write(out / "grid.png", png_bytes(render_grid([(m.verts, m.faces) for m in meshes], cols=8)))
     t3 = time.perf_counter()
-    summary = {"class": args.class_name, "num": args.num, "steps": args.steps, "cfg": args.cfg, "seed": args.seed,
+    summary = {"class": args.class_name, "image": args.image, "num": args.num, "steps": args.steps,
+               "cfg": args.cfg, "seed": args.seed,
                "device": str(dev), "generator": str(info.path), "vae": str(vinfo.path), "res": info.res,
                "seconds": {"sample": t1 - t0, "decode": t2 - t1, "write": t3 - t2}, "samples": rows}
     atomic_write(out / "samples.json", json.dumps(summary, indent=2).encode())
