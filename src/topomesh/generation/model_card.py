@@ -55,7 +55,11 @@ def model_card(info: GeneratorInfo, size: int | None = None) -> str:
                                    "latent voxels are its boundary layer" if g.get("structure_target") == "solid"
                                    else ""),
             f"- classes ({len(g['classes'])}): {', '.join(g['classes']) or '(unconditional only)'}; classifier-free "
-            "guidance through the extra 'no class' label", "",
+            "guidance through the extra 'no class' label",
+            *([f"- image conditioning (`topomesh-generate --image`): depth images "
+               f"{g['image']['size']}×{g['image']['size']} of one fixed view (`generation.image_cond`), a CNN "
+               f"encoder to {g['image']['dim']} features (trained here, no pretrained weights); zero features "
+               "are the 'no image' condition of the guidance"] if g.get("image") else []), "",
             "## VAE", "",
             f"Samples the latent space of the Topo-VAE with state sha256 `{info.vae_sha256}` "
             f"(file `{info.vae_file}`){_vae_rule(info)}", ""]
