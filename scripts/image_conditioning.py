@@ -3,7 +3,8 @@ test split is sampled twice with the same noise: conditioned on its class and it
 (``generation.image_cond``), and on its class alone. Both are decoded through the VAE and compared
 with the shape (Chamfer distance, as the generation metrics measure it). Also: how often the nearest
 held-out shape of the class to an image-conditioned sample is the shape whose image it got (retrieval
-top-1; chance is one over the class's held-out shapes).
+top-1; chance is one over the class's held-out shapes), and each set's 1-NNA and COV against the
+held-out shapes (``generation.metrics.evaluate_sets``), as the generator's test scores class samples.
 
     python scripts/image_conditioning.py --run outputs/generator_procedural_image --vae stage3.pt \\
         --out docs/generation/image32
@@ -23,7 +24,7 @@ import torch
 
 from topomesh.generation.decode import decode_latents
 from topomesh.generation.image_cond import depth_image, depth_images
-from topomesh.generation.metrics import chamfer_distance, pairwise_chamfer, point_cloud
+from topomesh.generation.metrics import chamfer_distance, evaluate_sets, pairwise_chamfer, point_cloud
 from topomesh.generation.weights import check_vae, load_generator
 from topomesh.pretrained.weights import load_autoencoder
 
@@ -41,9 +42,11 @@ def test_items(run: Path) -> list[dict]:
     return dm.splits["test"].items
 
 
-def clouds(vae, latents, points: int, seed: int) -> list[torch.Tensor]:
-    """(points, 3) surface clouds of the decoded latents in [-1, 1]³ ((0, 3) for an empty decode)."""
-    return [point_cloud(m.verts, m.faces, points, seed) for m in decode_latents(vae, latents)]
+def decoded(vae, latents, points: int, seed: int) -> tuple[list, list[torch.Tensor]]:
+    """The decoded latents' meshes (verts, faces) in [-1, 1]³ and their (points, 3) surface clouds
+    ((0, 3) for an empty decode)."""
+    meshes = [(m.verts, m.faces) for m in decode_latents(vae, latents)]
+    return meshes, [point_cloud(v, f, points, seed) for v, f in meshes]
 
 
 def tile(points: torch.Tensor, size: int) -> torch.Tensor:
@@ -84,8 +87,10 @@ def main() -> None:
         refs = [it["ref_points"].float() for it in items]
         imgs = depth_images(refs, gen.image_size)
         kw = dict(steps=args.steps, cfg=args.cfg, seed=args.seed)
-        with_img = clouds(vae, gen.sample(len(items), name, images=imgs, **kw), args.points, args.seed)
-        class_only = clouds(vae, gen.sample(len(items), name, **kw), args.points, args.seed)
+        img_meshes, with_img = decoded(vae, gen.sample(len(items), name, images=imgs, **kw), args.points, args.seed)
+        cls_meshes, class_only = decoded(vae, gen.sample(len(items), name, **kw), args.points, args.seed)
+        sets = {tag: evaluate_sets(ms, refs, points=args.points, seed=args.seed)
+                for tag, ms in (("image", img_meshes), ("class_only", cls_meshes))}
         cd_img = [chamfer_distance(s, r) if len(s) else math.inf for s, r in zip(with_img, refs, strict=True)]
         cd_cls = [chamfer_distance(s, r) if len(s) else math.inf for s, r in zip(class_only, refs, strict=True)]
         hit_img = pairwise_chamfer(with_img, refs).argmin(dim=1) == torch.arange(len(items))
@@ -93,7 +98,8 @@ def main() -> None:
         m = {"items": len(items), "cd_image": sum(cd_img) / len(items), "cd_class_only": sum(cd_cls) / len(items),
              "image_closer": sum(a < b for a, b in zip(cd_img, cd_cls, strict=True)) / len(items),
              "retrieval_image": float(hit_img.float().mean()), "retrieval_class_only": float(hit_cls.float().mean()),
-             "retrieval_chance": 1.0 / len(items)}
+             "retrieval_chance": 1.0 / len(items),
+             **{f"{k}_{tag}": float(sets[tag][k]) for tag in sets for k in ("1nna", "cov")}}
         result["classes"][name] = m
         print(name, json.dumps({k: round(v, 4) for k, v in m.items()}), flush=True)
         for k in range(min(args.rows, len(items))):

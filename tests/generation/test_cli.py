@@ -196,3 +196,14 @@ def test_bad_images_exit_2(tmp_path, capsys, weights, image_weights):
     (tmp_path / "empty.obj").write_text("# nothing\n")
     assert main([str(tmp_path / "o"), "--weights", str(image_weights), "--image", str(tmp_path / "empty.obj")]) == 2
     assert "--image:" in one_error_line(capsys)
+
+
+def test_image_runs_the_shipped_image_generator_by_default(tmp_path, capsys):
+    box = tmp_path / "box.obj"
+    trimesh.creation.box(extents=(1.0, 0.5, 0.3)).export(box)
+    assert main([str(tmp_path / "out"), "--class", "box", "--num", "1", "--steps", "3", "--image", str(box),
+                 "--no-render"]) == 0, capsys.readouterr().err
+    summary = json.loads((tmp_path / "out" / "samples.json").read_text())
+    assert summary["generator"].endswith("generator_image.pt") and summary["samples"][0]["watertight"]
+    assert main([str(tmp_path / "o64"), "--res", "64", "--image", str(box)]) == 2
+    assert "decodes at 32" in one_error_line(capsys)

@@ -19,6 +19,7 @@ from topomesh.generation.structure import StructureFlow
 from topomesh.generation.weights import (
     SHIPPED_CARDS,
     SHIPPED_GENERATORS,
+    SHIPPED_IMAGE_GENERATOR,
     check_vae,
     load_generator,
     read_generator,
@@ -168,13 +169,35 @@ def shipped(request):
 def test_the_shipped_generators_sample_watertight_shapes_on_the_cpu(shipped):
     gen, info, vae = shipped
     assert SHIPPED_GENERATORS[info.res] == info.path  # each file decodes at the resolution it is shipped for
-    assert sum(p.stat().st_size for p in SHIPPED_GENERATORS.values()) <= 20_000_000
+    shipped_files = [*SHIPPED_GENERATORS.values(), SHIPPED_IMAGE_GENERATOR]
+    assert sum(p.stat().st_size for p in shipped_files) <= 20_000_000
     assert SHIPPED_CARDS[info.res].is_file()
     assert info.classes and next(gen.parameters()).device.type == "cpu"
     latents = gen.sample(2, info.classes[0], steps=10, cfg=3.0, seed=0)
     assert all(0 < z.num_voxels and int(z.coords.max()) < info.latent_res for z in latents)
     meshes = decode_latents(vae, latents)
     for m in meshes:
+        assert not m.is_empty
+        assert_valid_mesh(m.verts, m.faces, watertight=True)
+        assert float(m.verts.abs().max()) <= 1.0 + 1e-6
+
+
+def test_the_shipped_image_generator_samples_from_an_image_on_the_cpu():
+    from topomesh.generation.image_cond import depth_image
+    from topomesh.generation.weights import card_path
+
+    if not SHIPPED_IMAGE_GENERATOR.is_file():
+        pytest.fail(f"the shipped image-conditioned generator {SHIPPED_IMAGE_GENERATOR} is missing")
+    gen, info = load_generator(SHIPPED_IMAGE_GENERATOR)
+    vae, _ = load_autoencoder()
+    check_vae(info, vae, "the shipped VAE")
+    assert gen.image_size and card_path(SHIPPED_IMAGE_GENERATOR).is_file()
+    # a flat box's image: every sample decodes to a watertight shape in the unit cube
+    g = torch.Generator().manual_seed(0)
+    box = torch.rand(4000, 3, generator=g) * torch.tensor([1.6, 0.5, 1.0]) - torch.tensor([0.8, 0.25, 0.5])
+    image = depth_image(box, gen.image_size)
+    latents = gen.sample(2, "box", steps=10, cfg=3.0, seed=0, images=image[None].expand(2, *image.shape))
+    for m in decode_latents(vae, latents):
         assert not m.is_empty
         assert_valid_mesh(m.verts, m.faces, watertight=True)
         assert float(m.verts.abs().max()) <= 1.0 + 1e-6

@@ -8,10 +8,10 @@ to the data, and slower) unless ``--weights`` names another, decodes them with
 the Topo-VAE whose latents it learnt (the shipped one unless ``--vae``; another VAE is refused) into
 watertight meshes, and writes ``OUT_DIR/<class>_<k>.obj`` (in [-1, 1]³), a grid of renders
 ``OUT_DIR/grid.png`` and ``OUT_DIR/samples.json`` (per mesh: voxels, faces, watertight; timings).
-``--list-classes`` prints the generator's classes. ``--image FILE`` (generators trained with the image
-option, ``generation.image_cond``) conditions every sample on the depth image of FILE too: a mesh, drawn
-as a training item's image, or a depth PNG such as the ``OUT_DIR/condition.png`` that such a run
-writes. Bad arguments exit with status 2 and one line on stderr; a run whose every sample decodes to no
+``--list-classes`` prints the generator's classes. ``--image FILE`` conditions every sample on the depth
+image of FILE too (``generation.image_cond``; the shipped ``generator_image.pt`` unless ``--weights``
+names another generator trained with the image option): a mesh, drawn as a training item's image, or a
+depth PNG such as the ``OUT_DIR/condition.png`` that such a run writes. Bad arguments exit with status 2 and one line on stderr; a run whose every sample decodes to no
 surface exits with 1.
 """
 
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     from topomesh.generation.evaluate import render_grid
     from topomesh.generation.generator import UnknownClassError
     from topomesh.generation.metrics import is_watertight
-    from topomesh.generation.weights import check_vae, load_generator, shipped_generator
+    from topomesh.generation.weights import SHIPPED_IMAGE_GENERATOR, check_vae, load_generator, shipped_generator
     from topomesh.lit.artifacts import save_obj
     from topomesh.pretrained.weights import WeightsError, load_autoencoder, resolve_device
     from topomesh.render import png_bytes
@@ -100,7 +100,15 @@ def main(argv=None) -> int:
     except ValueError as exc:
         return _fail(str(exc))
     try:
-        weights = args.weights if args.weights is not None or args.res is None else shipped_generator(args.res)
+        if args.weights is not None:
+            weights = args.weights
+        elif args.image is not None:  # the shipped generator with the image option
+            if args.res not in (None, 32):
+                raise ValueError(f"the shipped image-conditioned generator decodes at 32, not {args.res}: "
+                                 "leave --res out or pass --weights")
+            weights = SHIPPED_IMAGE_GENERATOR
+        else:
+            weights = shipped_generator(args.res) if args.res is not None else None
     except ValueError as exc:
         return _fail(f"--res: {exc}")
     try:

@@ -57,6 +57,8 @@ def card_path(weights) -> Path:
 
 SHIPPED_CARDS = {res: card_path(p) for res, p in SHIPPED_GENERATORS.items()}
 DEFAULT_GENERATOR = SHIPPED_GENERATORS[32]
+# the image-conditioning option (generation.image_cond), 32^3: topomesh-generate --image uses it by default
+SHIPPED_IMAGE_GENERATOR = WEIGHTS_DIR / "generator_image.pt"
 CKPT_PREFIX = "generator."  # LatentFlowModule keeps the LatentGenerator as ``self.generator``
 CKPT_KEY = "topomesh_generator"  # the checkpoint entry with the generator's spec and VAE (on_save_checkpoint)
 
