@@ -8,7 +8,11 @@
 # guidance over both). The latents are those of the VAE the shipped generator was trained on
 # (its stage 3; git show 8fc6d03:src/topomesh/pretrained/weights/topovae.pt > stage3.pt).
 #   python train.py experiment=generator_procedural_image data.vae=stage3.pt
-# scripts/image_conditioning.py scores it: each held-out shape against samples conditioned on its image.
+#   python train.py experiment=generator_procedural_image data.vae=stage3.pt init_weights=<run>/generator.pt \
+#     'init_new=[]' model.optimizer.lr=2e-4                  # the shipped generator_image.pt's second 3,000 steps
+# scripts/image_conditioning.py scores it: each held-out shape against samples conditioned on its image
+# (6,000 steps: Chamfer to the shape 0.0249 against 0.0419 class-only, retrieval top-1 13 %, chance 1.4 %;
+# docs/results.md, "Image conditioning").
 defaults:
   - generator_procedural
 

@@ -11,8 +11,8 @@ watertight meshes, and writes ``OUT_DIR/<class>_<k>.obj`` (in [-1, 1]³), a grid
 ``--list-classes`` prints the generator's classes. ``--image FILE`` conditions every sample on the depth
 image of FILE too (``generation.image_cond``; the shipped ``generator_image.pt`` unless ``--weights``
 names another generator trained with the image option): a mesh, drawn as a training item's image, or a
-depth PNG such as the ``OUT_DIR/condition.png`` that such a run writes. Bad arguments exit with status 2 and one line on stderr; a run whose every sample decodes to no
-surface exits with 1.
+depth PNG such as the ``OUT_DIR/condition.png`` that such a run writes. Bad arguments exit with status
+2 and one line on stderr; a run whose every sample decodes to no surface exits with 1.
 """
 
 from __future__ import annotations
