@@ -1,7 +1,8 @@
 # @package _global_
 # The whole Topo-VAE (encoder, latent head and decoder) fine-tuned on one GPU from the shipped weights
 # (stage 5), at 128^3 alone, on stage 5's corpus with half its turned CAD parts (400; preparing 128^3 costs
-# GPU minutes: about 2.7 s an item on one of 14 workers). Every earlier stage trained at
+# GPU minutes: 2.7 CAD meshes/s on 14 workers for 60 items, bench/results/gpu/prepare_h100_128_256_second.json).
+# Not run yet: no GPU could be started in the session that wrote it. Every earlier stage trained at
 # 128^3 on the CPU froze part of the model, and stage 5 (encoder alone, 6,000 GPU steps) found the frozen
 # decoder and the model's size to bound it (docs/results.md); this run trains the decoder too.
 #   EXPERIMENT=corpus_vae_gpu_full_128 bash scripts/gpu/train_corpus.sh RUN 00:00:08:00 "128" \

@@ -252,3 +252,22 @@ def test_trained_stages_must_name_stages():
 
     with pytest.raises(ValueError, match=r"trained_stages must name some of \['structure', 'latent'\]"):
         LatentFlowModule({}, {}, ["a"], 4, [0.0] * 4, [1.0] * 4, 8, 32, trained_stages=["dit"])
+
+
+def test_the_image_option_trains_from_a_class_generator_and_exports_its_encoder(smoke_run, tmp_path, cache_dir):
+    """model.image + init_new: the run starts from a class-conditional file, conditions every item on its
+    reference cloud's depth image, and the exported generator has the image option; its learnt image
+    projections are no longer zero."""
+    run, _ = smoke_run
+    cfg = compose_cfg("train", tmp_path, ["experiment=generator_smoke", *QUIET, "data.progress=false", "test=false",
+                                          f"init_weights={run / 'generator.pt'}",
+                                          "init_new=[image_encoder,structure.cond.image_proj,dit.cond.image_proj]",
+                                          "model.image={size: 16, dim: 8, channels: 4}",
+                                          "trainer.max_steps=6"], cache=cache_dir)
+    run_train(cfg)
+    gen, info = load_generator(tmp_path / "run" / "generator.pt")
+    assert gen.image_size == 16 and info.config["generator"]["image"]["dim"] == 8
+    for stage in (gen.structure, gen.dit):
+        assert float(stage.cond.image_proj.weight.abs().max()) > 0
+    images = torch.rand(2, 1, 16, 16)
+    assert len(gen.sample(2, gen.classes[0], steps=2, images=images)) == 2
