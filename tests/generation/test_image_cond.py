@@ -143,3 +143,11 @@ def test_a_generator_without_the_option_refuses_images():
     with pytest.raises(ValueError, match="image features of width"):
         LatentGenerator(StructureFlow(2, 32, 2, 2, 2, 2.0, 4), SparseLatentDiT(2, 4, 32, 2, 2, 64, 2.0, 4),
                         CLASSES, [0.5] * 4, [2.0] * 4, 8, 32, image_encoder=ImageEncoder(16, 12, 4))
+
+
+def test_no_image_is_the_zero_image_it_trained_with():
+    cond = Conditioning(16, 2, image_dim=8)
+    with torch.no_grad():
+        cond.image_proj.bias.normal_()  # a trained projection's bias is not zero
+    t, lab = torch.rand(3), torch.tensor([0, 1, 2])
+    torch.testing.assert_close(cond(t, lab), cond(t, lab, torch.zeros(3, 8)))

@@ -30,8 +30,8 @@ class Conditioning(nn.Module):
     image features (B, image_dim) (``image_cond.ImageEncoder``).
 
     Label ``num_classes`` is the "no class" token: the unconditional model of classifier-free
-    guidance, and the only label when ``num_classes`` is 0. Zero image features (or none) are the
-    "no image" condition. The image projection starts at zero, so adding it to a trained network
+    guidance, and the only label when ``num_classes`` is 0. Zero image features, and no image
+    features at all, are the same "no image" condition. The image projection starts at zero, so adding it to a trained network
     leaves that network's outputs as they were until it trains.
     """
 
@@ -60,7 +60,8 @@ class Conditioning(nn.Module):
         emb = self.time_mlp(timestep_embedding(t, self.freq_dim).to(self.class_embed.weight.dtype))
         emb = emb + self.class_embed(labels)
         if image is None:
-            return emb
+            # no image: zero features, the "no image" condition it trained with (the projection's bias)
+            return emb if self.image_proj is None else emb + self.image_proj.bias
         if self.image_proj is None:
             raise ValueError("this network was built without image conditioning (image_dim 0)")
         if image.shape != (t.shape[0], self.image_dim):
