@@ -31,8 +31,8 @@ class Conditioning(nn.Module):
 
     Label ``num_classes`` is the "no class" token: the unconditional model of classifier-free
     guidance, and the only label when ``num_classes`` is 0. Zero image features, and no image
-    features at all, are the same "no image" condition. The image projection starts at zero, so adding it to a trained network
-    leaves that network's outputs as they were until it trains.
+    features at all, are the same "no image" condition. The image projection starts at zero, so
+    adding it to a trained network leaves that network's outputs as they were until it trains.
     """
 
     def __init__(self, channels: int, num_classes: int, freq_dim: int = 256, image_dim: int = 0):
