@@ -1,7 +1,7 @@
 """What ``topomesh-reconstruct --poses K`` gains: each mesh is reconstructed under the first K poses of
 ``pretrained.reconstruct.POSE_TURNS`` (as it lies, then fixed turns), every pose is scored against the input
-(the closed output, as ``--metrics`` scores it), and the pose that ``--poses`` keeps (the smallest
-``input_chamfer``) is compared with the input as it lies and with the first turn (``--turn 17 23 11``).
+(the closed output, as ``--metrics`` scores it; ``reconstruct_poses``), and the pose that ``--poses`` keeps
+(the smallest ``input_chamfer``) is compared with the input as it lies and with the first turn (``--turn 17 23 11``).
 
     python scripts/pose_search.py --poses 4 --res 128 --out docs/heldout/pose_search_128.json
 
@@ -16,13 +16,12 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
 import torch
 from tqdm import tqdm
 
-from topomesh.pretrained.reconstruct import POSE_TURNS, input_chamfer, reconstruct
+from topomesh.pretrained.reconstruct import POSE_TURNS, reconstruct_poses
 from topomesh.pretrained.weights import load_autoencoder
-from topomesh.remesh.io import MESH_SUFFIXES, load_mesh
+from topomesh.remesh.io import MESH_SUFFIXES
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = ("f1", "f1_sharp", "anc", "cd")
@@ -52,14 +51,9 @@ def main() -> None:
     turns = POSE_TURNS[:args.poses]
     rows = []
     for name in tqdm(names, desc=f"meshes x {len(turns)} poses"):
-        v, f = load_mesh(root / name)
-        iv, fi = torch.from_numpy(np.asarray(v, dtype=np.float64)), torch.from_numpy(np.asarray(f, dtype=np.int64))
-        poses = []
-        for turn in turns:
-            r = reconstruct(root / name, model, info, res=args.res, metrics=True, turn=turn, keep_logit=args.keep_logit)
-            poses.append({"turn": None if turn is None else list(turn),
-                          "chamfer": input_chamfer(r.verts, r.faces, iv, fi) if not r.is_empty else math.inf,
-                          **{k: r.metrics[k] for k in KEYS}})
+        cands = reconstruct_poses(root / name, model, info, args.poses, res=args.res, metrics=True,
+                                  keep_logit=args.keep_logit)
+        poses = [{"turn": r.turn, "chamfer": cd, **{k: r.metrics[k] for k in KEYS}} for r, cd in cands]
         chosen = min(range(len(poses)), key=lambda i: poses[i]["chamfer"])
         ceiling = max(range(len(poses)), key=lambda i: poses[i]["f1"])
         rows.append({"mesh": name, "chosen": chosen, "best_f1": ceiling, "poses": poses})

@@ -26,10 +26,13 @@ REPO = Path(__file__).resolve().parents[1]
 
 def compose_config(experiment: str | None, overrides: list[str]):
     """conf/train.yaml with ``data=corpus`` (or the experiment's data), as the training run composes it."""
-    from topomesh.cli.common import compose_train_config
+    from hydra import compose, initialize_config_dir
+
+    from topomesh.cli.common import CONF_DIR
 
     head = [f"experiment={experiment}"] if experiment else ["data=corpus"]
-    return compose_train_config([*head, *overrides], root_dir=REPO)
+    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
+        return compose(config_name="train", overrides=[*head, f"paths.root_dir={REPO}", *overrides])
 
 
 def main(argv=None) -> int:

@@ -42,16 +42,6 @@ class ConfigError(ValueError):
     """A composed config that cannot run; the message names the key and the fix."""
 
 
-def compose_train_config(overrides: Sequence[str] = (), root_dir: str | Path | None = None) -> DictConfig:
-    """``conf/train.yaml`` composed with ``overrides`` outside a Hydra run, as ``train.py`` composes it
-    (for scripts); ``root_dir`` sets ``paths.root_dir`` (the repository, for its cache and outputs)."""
-    from hydra import compose, initialize_config_dir
-
-    head = [] if root_dir is None else [f"paths.root_dir={root_dir}"]
-    with initialize_config_dir(config_dir=CONF_DIR, version_base="1.3"):
-        return compose(config_name="train", overrides=[*head, *overrides])
-
-
 def check_eval_resolutions(want) -> None:
     """``eval_resolutions`` is null, "trained" or a list of powers of two >= 8."""
     if want is None or want == "trained":

@@ -38,16 +38,16 @@ def condition_image(path, size: int, vae_info=None, res: int | None = None, ref_
                          f"{list(MESH_SUFFIXES)} or a depth image {list(IMAGE_SUFFIXES)}")
     if vae_info is None or res is None:
         raise ValueError("a mesh's conditioning image needs the VAE's settings and the grid resolution")
+    from topomesh.generation.latent_cache import reference_mesh
     from topomesh.generation.metrics import point_cloud
-    from topomesh.geometry.flexicubes import to_unit_cube
     from topomesh.pretrained.reconstruct import prepare_input
 
     sample, _ = prepare_input(p, vae_info, res)
-    gm = sample.gt.to_mesh()
-    if gm.faces.shape[0] == 0:
+    verts, faces = reference_mesh(sample.gt)
+    if faces.shape[0] == 0:
         raise MeshInputError(f"{p}: its remesh at res {res} has no surface")
-    cloud = point_cloud(to_unit_cube(gm.verts.double(), sample.gt.res), gm.faces.long(), ref_points, seed)
-    return depth_image(cloud.to(torch.float16).float(), size)
+    cloud = point_cloud(verts, faces, ref_points, seed)
+    return depth_image(cloud.to(torch.float16).float(), size)  # float16: as the latent cache stores it
 
 
 def _read_png(path: Path, size: int) -> torch.Tensor:
@@ -64,11 +64,10 @@ def _read_png(path: Path, size: int) -> torch.Tensor:
     return torch.from_numpy(arr.copy())[None]
 
 
-def image_png(image: torch.Tensor, scale: int = 1) -> bytes:
-    """PNG bytes of a (1, S, S) depth image in [0, 1] as grey (0 background, 255 nearest), each pixel
-    ``scale`` × ``scale``: what ``condition_image`` reads back (at scale 1)."""
+def image_png(image: torch.Tensor) -> bytes:
+    """PNG bytes of a (1, S, S) depth image in [0, 1] as grey (0 background, 255 nearest): what
+    ``condition_image`` reads back."""
     from topomesh.render import png_bytes
 
     grey = (image[0].clamp(0, 1) * 255).round().to(torch.uint8)
-    grey = grey.repeat_interleave(scale, 0).repeat_interleave(scale, 1)
     return png_bytes(grey[:, :, None].expand(*grey.shape, 3).contiguous())

@@ -140,6 +140,13 @@ def latent_cache_dir(cache_dir, identity: dict) -> Path:
     return Path(cache_dir) / "latents" / f"{identity['latent_sha256'][:12]}-r{res}-{key}"
 
 
+def reference_mesh(gt) -> tuple[torch.Tensor, torch.Tensor]:
+    """An item's ground-truth mesh (a ``DMCGrid``'s) in the [-1, 1]³ frame of the reference clouds and
+    the decoded samples: (V, 3) float64 and (F, 3) int64, on the CPU."""
+    gm = gt.to_mesh()
+    return to_unit_cube(gm.verts.double().cpu(), gt.res), gm.faces.long().cpu()
+
+
 def item_path(folder: Path, item_id: str) -> Path:
     return Path(folder) / "items" / f"{file_stem(item_id)}.pt"
 
@@ -206,9 +213,7 @@ def encode_items(vae: MeshAutoencoder, prepared_root: Path, records: Sequence[di
             coords, mean = lat.z.coords, lat.mean
             for k, (sample, rec) in enumerate(zip(samples, todo[start:start + len(samples)], strict=True)):
                 m = coords[:, 0] == k
-                gm = sample.gt.to_mesh()
-                verts = to_unit_cube(gm.verts.double().cpu(), sample.gt.res)
-                faces = gm.faces.long().cpu()
+                verts, faces = reference_mesh(sample.gt)
                 ref = point_cloud(verts, faces, settings.ref_points, settings.seed)
                 atomic_write(item_path(folder, str(rec["id"])),
                              _payload(str(rec["id"]), item_label(rec), coords[m, 1:], mean[m], lat.z.res, res, ref,

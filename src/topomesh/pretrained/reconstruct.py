@@ -289,37 +289,53 @@ def input_chamfer(verts: torch.Tensor, faces: torch.Tensor, in_verts: torch.Tens
     return 0.5 * float(d_pred.mean() + d_ref.mean())
 
 
+def _check_poses(poses) -> int:
+    if isinstance(poses, bool) or int(poses) != poses or not 1 <= poses <= len(POSE_TURNS):
+        raise ValueError(f"poses must be an integer from 1 to {len(POSE_TURNS)}, got {poses!r}")
+    return int(poses)
+
+
 @torch.no_grad()
-def reconstruct_best_pose(path, model: MeshAutoencoder, info: WeightsInfo, poses: int, metrics: bool = False,
-                          **kwargs) -> Reconstruction:
-    """``reconstruct`` under each of the first ``poses`` turns of ``POSE_TURNS`` and keep the one whose
-    mesh (turned back) is closest to the input (``input_chamfer``): a test-time search over poses for
-    weights that reconstruct some poses better than others. ``poses`` times the time of one
-    reconstruction. ``result.turn`` is the chosen turn (None: as it lies) and ``result.pose_scores``
-    lists each pose's turn and Chamfer distance; ``metrics`` are measured for the chosen one.
-    ``kwargs`` go to ``reconstruct`` (``turn`` is this function's to choose).
+def reconstruct_poses(path, model: MeshAutoencoder, info: WeightsInfo, poses: int,
+                      **kwargs) -> list[tuple[Reconstruction, float]]:
+    """``reconstruct`` under each of the first ``poses`` turns of ``POSE_TURNS``: each reconstruction
+    (``turn`` set) with its ``input_chamfer`` to the input (inf for an empty one). ``kwargs`` go to
+    ``reconstruct`` (``turn`` is this function's to set).
 
     Raises:
         ValueError unless 1 <= poses <= len(POSE_TURNS), or for ``turn`` in kwargs; as ``reconstruct``.
     """
-    if isinstance(poses, bool) or int(poses) != poses or not 1 <= poses <= len(POSE_TURNS):
-        raise ValueError(f"poses must be an integer from 1 to {len(POSE_TURNS)}, got {poses!r}")
+    poses = _check_poses(poses)
     if "turn" in kwargs:
-        raise ValueError("reconstruct_best_pose chooses the turn itself: pass turn to reconstruct instead")
-    t0 = time.perf_counter()
+        raise ValueError("the pose search chooses the turn itself: pass turn to reconstruct instead")
     in_verts, in_faces = load_mesh(path)
     iv = torch.from_numpy(np.asarray(in_verts, dtype=np.float64))
     fi = torch.from_numpy(np.asarray(in_faces, dtype=np.int64))
-    best, scores = None, []
-    for turn in POSE_TURNS[:int(poses)]:
+    out = []
+    for turn in POSE_TURNS[:poses]:
         rec = reconstruct(path, model, info, turn=turn, **kwargs)
-        cd = input_chamfer(rec.verts, rec.faces, iv, fi) if not rec.is_empty else float("inf")
-        scores.append({"turn": None if turn is None else list(turn), "chamfer": cd if np.isfinite(cd) else None})
-        if best is None or cd < best[0]:
-            best = (cd, rec)
-    result = best[1]
-    result.pose_scores = scores
+        out.append((rec, input_chamfer(rec.verts, rec.faces, iv, fi) if not rec.is_empty else float("inf")))
+    return out
+
+
+@torch.no_grad()
+def reconstruct_best_pose(path, model: MeshAutoencoder, info: WeightsInfo, poses: int, metrics: bool = False,
+                          **kwargs) -> Reconstruction:
+    """Of ``reconstruct_poses``, the reconstruction whose mesh (turned back) is closest to the input
+    (``input_chamfer``): a test-time search over poses for weights that reconstruct some poses better
+    than others. ``poses`` times the time of one reconstruction. ``result.turn`` is the chosen turn
+    (None: as it lies) and ``result.pose_scores`` lists each pose's turn and Chamfer distance;
+    ``metrics`` are measured for the chosen one. ``kwargs`` go to ``reconstruct``.
+
+    Raises:
+        as ``reconstruct_poses``.
+    """
+    t0 = time.perf_counter()
+    cands = reconstruct_poses(path, model, info, poses, **kwargs)
+    result = min(cands, key=lambda c: c[1])[0]
+    result.pose_scores = [{"turn": rec.turn, "chamfer": cd if np.isfinite(cd) else None} for rec, cd in cands]
     if metrics:
+        in_verts, in_faces = load_mesh(path)
         measure(result, in_verts, in_faces, info)
     result.timings["total"] = time.perf_counter() - t0
     return result
