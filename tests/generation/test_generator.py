@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from topomesh.generation.generator import LatentGenerator, UnknownClassError, build_generator
+from topomesh.generation.generator import LatentGenerator, UnknownClassError, _item_generators, build_generator
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import (
     StructureFlow,
@@ -137,6 +137,24 @@ def test_guidance_scale_one_is_the_conditional_model():
     u1 = gen.sample_features(coords, null, 8, steps=2, cfg=1.0, generators=[torch.Generator().manual_seed(0)] * 2)
     u3 = gen.sample_features(coords, null, 8, steps=2, cfg=3.0, generators=[torch.Generator().manual_seed(0)] * 2)
     assert torch.equal(u1, u3)
+
+
+def test_structure_cfg_guides_stage_one_alone():
+    gen = tiny()
+    randomise(gen)
+    kw = dict(steps=2, cfg=3.0, seed=7)
+    base = gen.sample(3, "plane", **kw)
+    same = gen.sample(3, "plane", structure_cfg=3.0, **kw)
+    assert all(torch.equal(a.coords, b.coords) and torch.equal(a.feats, b.feats)
+               for a, b in zip(base, same, strict=True))
+    other = gen.sample(3, "plane", structure_cfg=1.0, **kw)
+    labels = torch.full((3,), gen.label_id("plane"))
+    gens = _item_generators(7, 0, 3)
+    # stage 1 at guidance 1 is the conditional structure model's sample
+    want = gen.sample_structure(labels, 8, 2, 1.0, 1.0, gens)
+    assert torch.equal(torch.cat([torch.cat([torch.full((z.coords.shape[0], 1), k), z.coords], 1)
+                                  for k, z in enumerate(other)]), want)
+    assert any(not torch.equal(a.coords, b.coords) for a, b in zip(base, other, strict=True))
 
 
 def test_bad_sampling_arguments_are_refused():

@@ -269,13 +269,15 @@ class LatentGenerator(nn.Module):
     @torch.no_grad()
     def sample(self, num: int, class_name: str | None = None, *, steps: int = 25, cfg: float = 3.0,
                seed: int = 0, latent_res: int | None = None, batch_size: int = 64, shift: float = 1.0,
-               structure_steps: int | None = None, images: torch.Tensor | None = None) -> list[GeneratedLatent]:
+               structure_steps: int | None = None, structure_cfg: float | None = None,
+               images: torch.Tensor | None = None) -> list[GeneratedLatent]:
         """``num`` latents of class ``class_name`` (None: unconditional), computed on this module's device;
         with ``images`` ((num, 1, S, S), image conditioning only), sample k is conditioned on image k too.
 
         Item k's noise comes from a CPU generator seeded with ``(seed, k)``, so a seed gives the same
         shapes on every device (up to floating-point differences) and for every ``batch_size``.
-        ``structure_steps`` (default ``steps``): Euler steps of stage 1.
+        ``structure_steps`` (default ``steps``) and ``structure_cfg`` (default ``cfg``): stage 1's Euler
+        steps and guidance scale.
         Raises UnknownClassError for a class the generator does not know, ValueError for num or steps < 1.
         """
         if num < 1:
@@ -300,7 +302,8 @@ class LatentGenerator(nn.Module):
                 gens = _item_generators(seed, start, b)
                 labels = torch.full((b,), label, dtype=torch.long, device=dev)
                 img = None if images is None else self.image_features(images[start:start + b], b)
-                coords = self.sample_structure(labels, r, structure_steps or steps, cfg, shift, gens, img)
+                coords = self.sample_structure(labels, r, structure_steps or steps,
+                                               cfg if structure_cfg is None else structure_cfg, shift, gens, img)
                 feats = self.sample_features(coords, labels, r, steps, cfg, shift, gens, img)
                 for k in range(b):
                     m = coords[:, 0] == k

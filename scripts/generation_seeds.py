@@ -1,0 +1,134 @@
+"""How much of a generator's per-class score is sampling noise, and which guidance scale suits it: the
+generator's test (``generation.evaluate.evaluate_generator``, the same samples for a seed) repeated over
+sampling seeds and guidance settings, against one fixed set of held-out shapes.
+
+    python scripts/generation_seeds.py --run RUN --save-refs refs64.pt        # a run's test split, saved
+    python scripts/generation_seeds.py --refs refs64.pt --res 64 --seeds 0 1 2 3 \\
+        --structure-cfg 3 1.5 5 --device cuda --out docs/generation/seeds64
+
+``--run`` rebuilds the run's data module from its ``config.yaml`` (the latent cache must be there);
+``--save-refs`` writes the held-out point clouds, so that a machine without the cache can score
+(``--refs``). Writes ``seeds.json`` to ``--out``: every (setting, seed) run's per-class metrics, and
+per setting and class the mean, standard deviation, minimum and maximum over seeds of 1-NNA and COV,
+and the share of seeds that meet the targets (1-NNA <= 0.75, COV >= 0.4).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+from pathlib import Path
+
+import torch
+
+from topomesh.generation.evaluate import Reference, evaluate_generator
+from topomesh.generation.weights import check_vae, load_generator, shipped_generator
+from topomesh.pretrained.weights import load_autoencoder, torch_load_safe
+
+TARGETS = {"1nna": 0.75, "cov": 0.4}   # issue 19: 1-NNA at most 0.75 and COV at least 0.4 per class
+
+
+def run_references(run: Path) -> dict[str, list[Reference]]:
+    """The held-out shapes of a generator run's test split, per class (its saved config rebuilds the
+    data module, as the run's test does)."""
+    from hydra.utils import instantiate
+    from omegaconf import OmegaConf
+
+    cfg = OmegaConf.load(run / "config.yaml")
+    cfg.paths.root_dir, cfg.paths.output_dir = str(Path(__file__).resolve().parents[1]), str(run)
+    dm = instantiate(cfg.data)
+    dm.setup("test")
+    refs: dict[str, list[Reference]] = {}
+    for it in dm.splits["test"].items:
+        refs.setdefault(it["label"], []).append(Reference(it["ref_points"].float(), float(it["sharp_frac"])))
+    return refs
+
+
+def save_references(path: Path, refs: dict[str, list[Reference]], source: str) -> None:
+    torch.save({"source": source, "classes": {name: {"points": [r.points for r in rs],
+                                                      "sharp": [r.sharp_frac for r in rs]}
+                                               for name, rs in refs.items()}}, path)
+
+
+def load_references(path: Path) -> dict[str, list[Reference]]:
+    obj = torch_load_safe(path)
+    if not isinstance(obj, dict) or not isinstance(obj.get("classes"), dict):
+        raise SystemExit(f"{path}: not a references file of this script (no 'classes')")
+    return {name: [Reference(p.float(), float(s)) for p, s in zip(c["points"], c["sharp"], strict=True)]
+            for name, c in obj["classes"].items()}
+
+
+def summarise(runs: list[dict]) -> dict[str, dict]:
+    """Per class over seeds: mean, sd, min, max of 1-NNA and COV, and the share of seeds on target."""
+    out: dict[str, dict] = {}
+    for name in runs[0]["classes"]:
+        row: dict[str, float] = {}
+        for key, target in TARGETS.items():
+            vals = [r["classes"][name][key] for r in runs]
+            row.update({f"{key}_mean": statistics.fmean(vals), f"{key}_min": min(vals), f"{key}_max": max(vals),
+                        f"{key}_sd": statistics.stdev(vals) if len(vals) > 1 else 0.0})
+            ok = [v <= target if key == "1nna" else v >= target for v in vals]
+            row[f"{key}_on_target"] = sum(ok) / len(ok)
+        out[name] = row
+    means = [statistics.fmean(r["classes"][n]["1nna"] for n in r["classes"]) for r in runs]
+    out["mean"] = {"1nna_mean": statistics.fmean(means), "1nna_sd": statistics.stdev(means) if len(means) > 1 else 0.0}
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    src = ap.add_mutually_exclusive_group(required=True)
+    src.add_argument("--run", type=Path, help="a generator run whose test split holds the held-out shapes")
+    src.add_argument("--refs", type=Path, help="a references file written by --save-refs")
+    ap.add_argument("--save-refs", type=Path, default=None, help="write the held-out shapes here and stop")
+    ap.add_argument("--weights", type=Path, default=None, help="generator file (default: the shipped one for --res)")
+    ap.add_argument("--res", type=int, default=64, help="which shipped generator (32 or 64) without --weights")
+    ap.add_argument("--vae", default=None, help="the VAE to decode with (default: the shipped one)")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    ap.add_argument("--cfg", type=float, nargs="+", default=[3.0], help="guidance scales (both stages)")
+    ap.add_argument("--structure-cfg", type=float, nargs="+", default=[None],
+                    help="stage 1's guidance scales (default: --cfg's)")
+    ap.add_argument("--steps", type=int, default=25)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--threads", type=int, default=1)
+    ap.add_argument("--out", type=Path, default=None)
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    refs = run_references(args.run) if args.run else load_references(args.refs)
+    if args.save_refs:
+        save_references(args.save_refs, refs, str(args.run or args.refs))
+        print(f"{args.save_refs}: " + ", ".join(f"{n} {len(r)}" for n, r in refs.items()))
+        return
+    if args.out is None:
+        ap.error("--out is required unless --save-refs")
+    dev = torch.device(args.device)
+    gen, info = load_generator(args.weights or shipped_generator(args.res), dev)
+    vae, vinfo = load_autoencoder(args.vae, dev)
+    check_vae(info, vae, vinfo.path)
+    refs = {n: [Reference(r.points.to(dev), r.sharp_frac) for r in rs] for n, rs in refs.items()}
+    settings, t0 = [], time.perf_counter()
+    for cfg in args.cfg:
+        for scfg in args.structure_cfg:
+            runs = []
+            for seed in args.seeds:
+                res = evaluate_generator(gen, vae, refs, steps=args.steps, cfg=cfg, structure_cfg=scfg, seed=seed)
+                runs.append({"seed": seed, "classes": res["classes"], "seconds": res["seconds"]})
+                print(f"cfg {cfg} structure_cfg {scfg} seed {seed}: "
+                      + ", ".join(f"{n} {m['1nna']:.3f}" for n, m in res["classes"].items())
+                      + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
+            settings.append({"cfg": cfg, "structure_cfg": cfg if scfg is None else scfg, "runs": runs,
+                             "summary": summarise(runs)})
+    args.out.mkdir(parents=True, exist_ok=True)
+    result = {"weights": str(info.path), "vae": str(vinfo.path), "device": str(dev), "steps": args.steps,
+              "seeds": args.seeds, "targets": TARGETS, "refs": {n: len(r) for n, r in refs.items()},
+              "settings": settings}
+    (args.out / "seeds.json").write_text(json.dumps(result, indent=1) + "\n")
+    for s in settings:
+        print(f"cfg {s['cfg']} structure_cfg {s['structure_cfg']}: " + ", ".join(
+            f"{n} {v['1nna_mean']:.3f}±{v['1nna_sd']:.3f}" for n, v in s["summary"].items()))
+
+
+if __name__ == "__main__":
+    main()
