@@ -10,7 +10,7 @@ sampling seeds and guidance settings, against one fixed set of held-out shapes.
 ``--save-refs`` writes the held-out point clouds, so that a machine without the cache can score
 (``--refs``). Writes ``seeds.json`` to ``--out``: every (setting, seed) run's per-class metrics, and
 per setting and class the mean, standard deviation, minimum and maximum over seeds of 1-NNA and COV,
-and the share of seeds that meet the targets (1-NNA <= 0.75, COV >= 0.4).
+and the share of seeds that meet the targets (1-NNA <= 0.75, COV >= 0.4); it is rewritten after every run.
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ import torch
 from topomesh.generation.evaluate import Reference, evaluate_generator
 from topomesh.generation.weights import check_vae, load_generator, shipped_generator
 from topomesh.pretrained.weights import load_autoencoder, torch_load_safe
+from topomesh.utils.files import atomic_write
 
 TARGETS = {"1nna": 0.75, "cov": 0.4}   # issue 19: 1-NNA at most 0.75 and COV at least 0.4 per class
 
@@ -77,7 +78,7 @@ def summarise(runs: list[dict]) -> dict[str, dict]:
     return out
 
 
-def main() -> None:
+def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", type=Path, help="a generator run whose test split holds the held-out shapes")
@@ -91,10 +92,12 @@ def main() -> None:
     ap.add_argument("--structure-cfg", type=float, nargs="+", default=[None],
                     help="stage 1's guidance scales (default: --cfg's)")
     ap.add_argument("--steps", type=int, default=25)
+    ap.add_argument("--classes", nargs="+", default=None,
+                    help="score only these classes (each keeps the samples it gets in the full test)")
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
-    args = ap.parse_args()
+    args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     refs = run_references(args.run) if args.run else load_references(args.refs)
     if args.save_refs:
@@ -107,24 +110,31 @@ def main() -> None:
     gen, info = load_generator(args.weights or shipped_generator(args.res), dev)
     vae, vinfo = load_autoencoder(args.vae, dev)
     check_vae(info, vae, vinfo.path)
-    refs = {n: [Reference(r.points.to(dev), r.sharp_frac) for r in rs] for n, rs in refs.items()}
-    settings, t0 = [], time.perf_counter()
-    for cfg in args.cfg:
-        for scfg in args.structure_cfg:
-            runs = []
-            for seed in args.seeds:
-                res = evaluate_generator(gen, vae, refs, steps=args.steps, cfg=cfg, structure_cfg=scfg, seed=seed)
-                runs.append({"seed": seed, "classes": res["classes"], "seconds": res["seconds"]})
-                print(f"cfg {cfg} structure_cfg {scfg} seed {seed}: "
-                      + ", ".join(f"{n} {m['1nna']:.3f}" for n, m in res["classes"].items())
-                      + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
-            settings.append({"cfg": cfg, "structure_cfg": cfg if scfg is None else scfg, "runs": runs,
-                             "summary": summarise(runs)})
+    unknown = set(args.classes or []) - set(refs)
+    if unknown:
+        raise SystemExit(f"--classes: no held-out shapes of {sorted(unknown)} (there are {sorted(refs)})")
+    # a class left out keeps its place with no shapes: the test seeds class k's samples with seed + 7919 k
+    refs = {n: [Reference(r.points.to(dev), r.sharp_frac) for r in rs] if not args.classes or n in args.classes else []
+            for n, rs in refs.items()}
     args.out.mkdir(parents=True, exist_ok=True)
     result = {"weights": str(info.path), "vae": str(vinfo.path), "device": str(dev), "steps": args.steps,
-              "seeds": args.seeds, "targets": TARGETS, "refs": {n: len(r) for n, r in refs.items()},
-              "settings": settings}
-    (args.out / "seeds.json").write_text(json.dumps(result, indent=1) + "\n")
+              "seeds": args.seeds, "targets": TARGETS, "refs": {n: len(r) for n, r in refs.items() if r},
+              "settings": []}
+    settings, t0 = result["settings"], time.perf_counter()
+    for cfg in args.cfg:
+        for scfg in args.structure_cfg:
+            settings.append({"cfg": cfg, "structure_cfg": cfg if scfg is None else scfg, "runs": []})
+    # seeds outermost: a sweep cut short has compared every setting on its first seeds
+    for seed in args.seeds:
+        for setting in settings:
+            res = evaluate_generator(gen, vae, refs, steps=args.steps, cfg=setting["cfg"],
+                                     structure_cfg=setting["structure_cfg"], seed=seed)
+            setting["runs"].append({"seed": seed, "classes": res["classes"], "seconds": res["seconds"]})
+            setting["summary"] = summarise(setting["runs"])
+            atomic_write(args.out / "seeds.json", (json.dumps(result, indent=1) + "\n").encode())  # after every run
+            print(f"seed {seed} cfg {setting['cfg']} structure_cfg {setting['structure_cfg']}: "
+                  + ", ".join(f"{n} {m['1nna']:.3f}" for n, m in res["classes"].items())
+                  + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
     for s in settings:
         print(f"cfg {s['cfg']} structure_cfg {s['structure_cfg']}: " + ", ".join(
             f"{n} {v['1nna_mean']:.3f}±{v['1nna_sd']:.3f}" for n, v in s["summary"].items()))

@@ -1,0 +1,45 @@
+"""scripts/generation_seeds.py: the held-out shapes survive a save and load, the summary over seeds is
+the mean, spread and share on target of the runs, and a file that is not a references file is refused."""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO / "scripts"))
+import generation_seeds  # noqa: E402
+from topomesh.generation.evaluate import Reference  # noqa: E402
+
+
+def test_references_round_trip(tmp_path):
+    g = torch.Generator().manual_seed(0)
+    refs = {"box": [Reference(torch.rand(16, 3, generator=g), 0.1), Reference(torch.rand(16, 3, generator=g), 0.2)],
+            "tube": [Reference(torch.rand(16, 3, generator=g), 0.05)]}
+    generation_seeds.save_references(tmp_path / "refs.pt", refs, "test")
+    back = generation_seeds.load_references(tmp_path / "refs.pt")
+    assert list(back) == ["box", "tube"]
+    for name, rs in refs.items():
+        assert [r.sharp_frac for r in back[name]] == [r.sharp_frac for r in rs]
+        assert all(torch.equal(a.points, b.points) for a, b in zip(back[name], rs, strict=True))
+
+
+def test_summary_over_seeds():
+    runs = [{"classes": {"box": {"1nna": a, "cov": c}, "tube": {"1nna": 0.9, "cov": 0.5}}}
+            for a, c in ((0.70, 0.45), (0.80, 0.35), (0.72, 0.41))]
+    s = generation_seeds.summarise(runs)
+    assert s["box"]["1nna_mean"] == pytest.approx(0.74)
+    assert s["box"]["1nna_sd"] == pytest.approx(0.052915, abs=1e-6)
+    assert (s["box"]["1nna_min"], s["box"]["1nna_max"]) == (0.70, 0.80)
+    assert s["box"]["1nna_on_target"] == pytest.approx(2 / 3) and s["box"]["cov_on_target"] == pytest.approx(2 / 3)
+    assert s["tube"]["1nna_on_target"] == 0.0 and s["tube"]["1nna_sd"] == 0.0
+    assert s["mean"]["1nna_mean"] == pytest.approx((0.80 + 0.85 + 0.81) / 3)
+
+
+def test_a_file_that_is_not_a_references_file_is_refused(tmp_path):
+    torch.save({"points": []}, tmp_path / "other.pt")
+    with pytest.raises(SystemExit, match=r"other\.pt: not a references file"):
+        generation_seeds.main(["--refs", str(tmp_path / "other.pt"), "--out", str(tmp_path / "o")])
