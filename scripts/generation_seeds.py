@@ -61,11 +61,13 @@ def load_references(path: Path) -> dict[str, list[Reference]]:
             for name, c in obj["classes"].items()}
 
 
-def summarise(runs: list[dict]) -> dict[str, dict]:
-    """Per class over seeds: mean, sd, min, max of 1-NNA and COV, and the share of seeds on target."""
+def summarise(runs: list[dict], names: list[str] | None = None) -> dict[str, dict]:
+    """Per class (``names``, default the first run's) over seeds: mean, sd, min, max of 1-NNA and COV,
+    the share of seeds on target, and the mean over classes."""
     out: dict[str, dict] = {}
-    for name in runs[0]["classes"]:
-        row: dict[str, float] = {}
+    names = list(runs[0]["classes"]) if names is None else names
+    for name in names:
+        row: dict[str, float] = {"seeds": len(runs)}
         for key, target in TARGETS.items():
             vals = [r["classes"][name][key] for r in runs]
             row.update({f"{key}_mean": statistics.fmean(vals), f"{key}_min": min(vals), f"{key}_max": max(vals),
@@ -73,9 +75,45 @@ def summarise(runs: list[dict]) -> dict[str, dict]:
             ok = [v <= target if key == "1nna" else v >= target for v in vals]
             row[f"{key}_on_target"] = sum(ok) / len(ok)
         out[name] = row
-    means = [statistics.fmean(r["classes"][n]["1nna"] for n in r["classes"]) for r in runs]
-    out["mean"] = {"1nna_mean": statistics.fmean(means), "1nna_sd": statistics.stdev(means) if len(means) > 1 else 0.0}
+    means = [statistics.fmean(r["classes"][n]["1nna"] for n in names) for r in runs]
+    out["mean"] = {"classes": names, "1nna_mean": statistics.fmean(means),
+                   "1nna_sd": statistics.stdev(means) if len(means) > 1 else 0.0}
     return out
+
+
+def merge(paths: list[Path]) -> dict:
+    """One result of several sweeps of the same generator: each setting's runs, by seed (a seed scored
+    twice is kept once; the samples are the same), summarised again."""
+    parts = [json.loads(Path(p).read_text()) for p in paths]
+    if len({p["weights"] for p in parts}) > 1:
+        raise SystemExit(f"--merge: the files score different generators: {sorted({p['weights'] for p in parts})}")
+    settings: dict[tuple, dict] = {}
+    for part in parts:
+        for s in part["settings"]:
+            key = (s["cfg"], s["structure_cfg"])
+            into = settings.setdefault(key, {"cfg": s["cfg"], "structure_cfg": s["structure_cfg"], "runs": {}})
+            for run in s["runs"]:
+                got = into["runs"].setdefault(run["seed"], {"seed": run["seed"], "classes": {},
+                                                            "seconds": run["seconds"]})
+                got["classes"].update(run["classes"])
+    out = {**{k: parts[0][k] for k in ("weights", "vae", "steps", "targets")}, "merged": [str(p) for p in paths],
+           "refs": {k: v for part in parts for k, v in part["refs"].items()}, "settings": []}
+    for s in settings.values():
+        runs = [s["runs"][seed] for seed in sorted(s["runs"])]
+        names = set.intersection(*(set(r["classes"]) for r in runs))
+        # a class scored at only some seeds is summarised over the seeds that have it
+        summary = {n: summarise([r for r in runs if n in r["classes"]], [n])[n]
+                   for n in sorted({n for r in runs for n in r["classes"]})}
+        if names:
+            summary["mean"] = summarise(runs, sorted(names))["mean"]
+        out["settings"].append({"cfg": s["cfg"], "structure_cfg": s["structure_cfg"], "seeds": sorted(s["runs"]),
+                                "runs": runs, "summary": summary})
+    return out
+
+
+def write_result(out: Path, result: dict) -> None:
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write(out / "seeds.json", (json.dumps(result, indent=1) + "\n").encode())
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -83,6 +121,7 @@ def main(argv: list[str] | None = None) -> None:
     src = ap.add_mutually_exclusive_group(required=True)
     src.add_argument("--run", type=Path, help="a generator run whose test split holds the held-out shapes")
     src.add_argument("--refs", type=Path, help="a references file written by --save-refs")
+    src.add_argument("--merge", type=Path, nargs="+", help="seeds.json files of one generator: their runs, joined")
     ap.add_argument("--save-refs", type=Path, default=None, help="write the held-out shapes here and stop")
     ap.add_argument("--weights", type=Path, default=None, help="generator file (default: the shipped one for --res)")
     ap.add_argument("--res", type=int, default=64, help="which shipped generator (32 or 64) without --weights")
@@ -99,6 +138,11 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--out", type=Path, default=None)
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
+    if args.merge:
+        if args.out is None:
+            ap.error("--merge needs --out")
+        write_result(args.out, merge(args.merge))
+        return
     refs = run_references(args.run) if args.run else load_references(args.refs)
     if args.save_refs:
         save_references(args.save_refs, refs, str(args.run or args.refs))
@@ -116,7 +160,6 @@ def main(argv: list[str] | None = None) -> None:
     # a class left out keeps its place with no shapes: the test seeds class k's samples with seed + 7919 k
     refs = {n: [Reference(r.points.to(dev), r.sharp_frac) for r in rs] if not args.classes or n in args.classes else []
             for n, rs in refs.items()}
-    args.out.mkdir(parents=True, exist_ok=True)
     result = {"weights": str(info.path), "vae": str(vinfo.path), "device": str(dev), "steps": args.steps,
               "seeds": args.seeds, "targets": TARGETS, "refs": {n: len(r) for n, r in refs.items() if r},
               "settings": []}
@@ -131,7 +174,7 @@ def main(argv: list[str] | None = None) -> None:
                                      structure_cfg=setting["structure_cfg"], seed=seed)
             setting["runs"].append({"seed": seed, "classes": res["classes"], "seconds": res["seconds"]})
             setting["summary"] = summarise(setting["runs"])
-            atomic_write(args.out / "seeds.json", (json.dumps(result, indent=1) + "\n").encode())  # after every run
+            write_result(args.out, result)  # after every run: a sweep cut short keeps what it scored
             print(f"seed {seed} cfg {setting['cfg']} structure_cfg {setting['structure_cfg']}: "
                   + ", ".join(f"{n} {m['1nna']:.3f}" for n, m in res["classes"].items())
                   + f" ({time.perf_counter() - t0:.0f} s)", flush=True)

@@ -36,7 +36,36 @@ def test_summary_over_seeds():
     assert (s["box"]["1nna_min"], s["box"]["1nna_max"]) == (0.70, 0.80)
     assert s["box"]["1nna_on_target"] == pytest.approx(2 / 3) and s["box"]["cov_on_target"] == pytest.approx(2 / 3)
     assert s["tube"]["1nna_on_target"] == 0.0 and s["tube"]["1nna_sd"] == 0.0
-    assert s["mean"]["1nna_mean"] == pytest.approx((0.80 + 0.85 + 0.81) / 3)
+    assert s["mean"]["1nna_mean"] == pytest.approx((0.80 + 0.85 + 0.81) / 3) and s["box"]["seeds"] == 3
+
+
+def _sweep(path: Path, runs: dict[int, dict[str, float]], structure_cfg: float = 3.0) -> Path:
+    result = {"weights": "g.pt", "vae": "v.pt", "steps": 25, "targets": generation_seeds.TARGETS,
+              "refs": {n: 10 for r in runs.values() for n in r},
+              "settings": [{"cfg": 3.0, "structure_cfg": structure_cfg, "runs": [
+                  {"seed": seed, "classes": {n: {"1nna": v, "cov": 0.5} for n, v in r.items()}, "seconds": {}}
+                  for seed, r in runs.items()]}]}
+    generation_seeds.write_result(path, result)
+    return path / "seeds.json"
+
+
+def test_sweeps_of_one_generator_merge_by_setting_and_seed(tmp_path):
+    a = _sweep(tmp_path / "a", {0: {"box": 0.7, "tube": 0.8}})
+    b = _sweep(tmp_path / "b", {1: {"tube": 0.76}, 2: {"tube": 0.78}})
+    c = _sweep(tmp_path / "c", {0: {"tube": 0.9}}, structure_cfg=5.0)
+    generation_seeds.main(["--merge", str(a), str(b), str(c), "--out", str(tmp_path / "m")])
+    m = generation_seeds.json.loads((tmp_path / "m" / "seeds.json").read_text())
+    by = {s["structure_cfg"]: s for s in m["settings"]}
+    assert sorted(by) == [3.0, 5.0] and by[3.0]["seeds"] == [0, 1, 2]
+    tube, box = by[3.0]["summary"]["tube"], by[3.0]["summary"]["box"]
+    assert tube["seeds"] == 3 and tube["1nna_mean"] == pytest.approx(0.78)
+    assert box["seeds"] == 1 and box["1nna_mean"] == pytest.approx(0.7)
+    assert by[3.0]["summary"]["mean"]["classes"] == ["tube"]   # the classes every seed scored
+    assert by[5.0]["summary"]["tube"]["1nna_mean"] == pytest.approx(0.9)
+    other = _sweep(tmp_path / "d", {0: {"box": 0.7}})
+    other.write_text(other.read_text().replace('"g.pt"', '"h.pt"'))
+    with pytest.raises(SystemExit, match="different generators"):
+        generation_seeds.main(["--merge", str(a), str(other), "--out", str(tmp_path / "n")])
 
 
 def test_a_file_that_is_not_a_references_file_is_refused(tmp_path):
