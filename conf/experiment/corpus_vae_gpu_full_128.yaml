@@ -1,10 +1,13 @@
 # @package _global_
 # The whole Topo-VAE (encoder, latent head and decoder) fine-tuned on one GPU from the shipped weights
 # (stage 5), at 128^3 alone, on stage 5's corpus with half its turned CAD parts (400; preparing 128^3 costs
-# GPU minutes: 2.7 CAD meshes/s on 14 workers for 60 items, bench/results/gpu/prepare_h100_128_256_second.json).
-# Not run yet: no GPU could be started in the session that wrote it. Every earlier stage trained at
-# 128^3 on the CPU froze part of the model, and stage 5 (encoder alone, 6,000 GPU steps) found the frozen
-# decoder and the model's size to bound it (docs/results.md); this run trains the decoder too.
+# GPU minutes: 4.9-8.5 meshes/s per source on 15 workers of an H200 for 600 items,
+# docs/heldout/gpu_full128/prepare_h200_128.json).
+# Every earlier stage trained at 128^3 on the CPU froze part of the model, and stage 5 (encoder alone,
+# 6,000 GPU steps) found the frozen decoder and the model's size to bound it; this run trains the decoder
+# too. Measured on a third of the corpus for 2,000 steps (docs/results.md, "The whole model at 128^3 on one
+# GPU"; not shipped): shared-mesh F1 at 128^3 0.770 -> 0.789, but F1-Sharp 0.862 -> 0.805 and ANC
+# 0.928 -> 0.904; 900 steps were worse still, so the decoder's sharp edges come back only slowly.
 #   EXPERIMENT=corpus_vae_gpu_full_128 bash scripts/gpu/train_corpus.sh RUN 00:00:08:00 "128" \
 #     data.source.sources.shared=null
 # The latent space moves with the encoder, so the shipped generators keep the VAE they were trained on.
