@@ -5,12 +5,16 @@ sampling seeds and guidance settings, against one fixed set of held-out shapes.
     python scripts/generation_seeds.py --run RUN --save-refs refs64.pt        # a run's test split, saved
     python scripts/generation_seeds.py --refs refs64.pt --res 64 --seeds 0 1 2 3 \\
         --structure-cfg 3 1.5 5 --device cuda --out docs/generation/seeds64
+    python scripts/generation_seeds.py --refs refs64.pt --classes tube --seeds 5 6 --out more   # one class
+    python scripts/generation_seeds.py --merge docs/generation/seeds64/seeds.json more/seeds.json --out all
 
 ``--run`` rebuilds the run's data module from its ``config.yaml`` (the latent cache must be there);
 ``--save-refs`` writes the held-out point clouds, so that a machine without the cache can score
-(``--refs``). Writes ``seeds.json`` to ``--out``: every (setting, seed) run's per-class metrics, and
-per setting and class the mean, standard deviation, minimum and maximum over seeds of 1-NNA and COV,
-and the share of seeds that meet the targets (1-NNA <= 0.75, COV >= 0.4); it is rewritten after every run.
+(``--refs``). ``--classes`` scores a subset, each class with the samples it gets in the full test, and
+``--merge`` joins sweeps of one generator by setting and seed. Writes ``seeds.json`` to ``--out``
+(rewritten after every run): every (setting, seed) run's per-class metrics, and per setting and class
+the mean, standard deviation, minimum and maximum over seeds of 1-NNA and COV, and the share of seeds
+that meet the targets (1-NNA <= 0.75, COV >= 0.4).
 """
 
 from __future__ import annotations
