@@ -115,6 +115,25 @@ def merge(paths: list[Path]) -> dict:
     return out
 
 
+def record(result: dict) -> None:
+    """Store the summary of the setting whose every class has every seed in the generator file it
+    scored (``evaluation_seeds``), and regenerate the file's model card."""
+    from topomesh.generation.model_card import write_card
+    from topomesh.generation.weights import card_path, update_provenance
+
+    full = [s for s in result["settings"] if all(m["seeds"] == len(s["seeds"]) for n, m in s["summary"].items()
+                                                 if n != "mean") and len(s["seeds"]) > 1]
+    if len(full) != 1:
+        raise SystemExit(f"--record: need exactly one setting with every class at every seed (and two or more "
+                         f"seeds), found {len(full)}")
+    s = full[0]
+    keys = ("1nna_mean", "1nna_sd", "1nna_min", "1nna_max", "cov_mean", "cov_sd", "seeds")
+    update_provenance(result["weights"], {"evaluation_seeds": {
+        "cfg": s["cfg"], "structure_cfg": s["structure_cfg"], "steps": result["steps"], "seeds": s["seeds"],
+        "classes": {n: {k: m[k] for k in keys} for n, m in s["summary"].items() if n != "mean"}}})
+    print(f"recorded in {result['weights']}; card {write_card(result['weights'], card_path(result['weights']))}")
+
+
 def write_result(out: Path, result: dict) -> None:
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "seeds.json", (json.dumps(result, indent=1) + "\n").encode())
@@ -140,12 +159,18 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--out", type=Path, default=None)
+    ap.add_argument("--record", action="store_true",
+                    help="with --merge: store the summary of the setting that all classes have at every seed in "
+                         "the generator file's provenance (evaluation_seeds) and regenerate its model card")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     if args.merge:
         if args.out is None:
             ap.error("--merge needs --out")
-        write_result(args.out, merge(args.merge))
+        result = merge(args.merge)
+        write_result(args.out, result)
+        if args.record:
+            record(result)
         return
     refs = run_references(args.run) if args.run else load_references(args.refs)
     if args.save_refs:

@@ -72,3 +72,10 @@ def test_a_file_that_is_not_a_references_file_is_refused(tmp_path):
     torch.save({"points": []}, tmp_path / "other.pt")
     with pytest.raises(SystemExit, match=r"other\.pt: not a references file"):
         generation_seeds.main(["--refs", str(tmp_path / "other.pt"), "--out", str(tmp_path / "o")])
+
+
+def test_record_needs_one_setting_with_every_class_at_every_seed(tmp_path):
+    a = _sweep(tmp_path / "a", {0: {"box": 0.7, "tube": 0.8}})
+    b = _sweep(tmp_path / "b", {1: {"tube": 0.76}})
+    with pytest.raises(SystemExit, match="found 0"):   # box was scored at seed 0 only
+        generation_seeds.main(["--merge", str(a), str(b), "--out", str(tmp_path / "m"), "--record"])

@@ -25,6 +25,7 @@ from topomesh.generation.weights import (
     read_generator,
     record_decoder,
     save_generator,
+    update_provenance,
 )
 from topomesh.pretrained import DEFAULT_WEIGHTS, WeightsError, load_autoencoder
 
@@ -55,6 +56,25 @@ def test_round_trip_fp32_is_exact_and_fp16_is_close(tmp_path):
     for k, v in gen.state_dict().items():
         assert torch.allclose(v, half.state_dict()[k], atol=1e-3, rtol=1e-3), k
     assert (tmp_path / "h.pt").stat().st_size < (tmp_path / "g.pt").stat().st_size
+
+
+def test_update_provenance_keeps_the_network_and_the_card_shows_the_seeds(tmp_path):
+    from topomesh.generation.model_card import write_card
+
+    gen = small_generator()
+    save_generator(tmp_path / "g.pt", gen, VAE_ID, {"note": "x"})
+    before = read_generator(tmp_path / "g.pt")
+    seeds = {"cfg": 3.0, "structure_cfg": 3.0, "steps": 25, "seeds": [0, 1],
+             "classes": {"a": {"1nna_mean": 0.7, "1nna_sd": 0.02, "1nna_min": 0.68, "1nna_max": 0.72,
+                               "cov_mean": 0.5, "cov_sd": 0.01, "seeds": 2}}}
+    update_provenance(tmp_path / "g.pt", {"evaluation_seeds": seeds})
+    after = read_generator(tmp_path / "g.pt")
+    assert after["provenance"] == {"note": "x", "evaluation_seeds": seeds}
+    assert after["config"] == before["config"] and after["state_sha256"] == before["state_sha256"]
+    card = write_card(tmp_path / "g.pt", tmp_path / "card.md").read_text()
+    assert "## Over sampling seeds" in card and "| a | 0.7 | 0.02 | 0.68 | 0.72 | 0.5 | 0.01 |" in card
+    with pytest.raises(WeightsError, match="cannot update"):
+        update_provenance(tmp_path / "g.pt", {"bad": object()})
 
 
 def test_bad_files_are_refused(tmp_path):

@@ -6,6 +6,9 @@ Known provenance keys (all optional, plain values):
     training    {"data": ..., "steps", "epochs", "classes", "res", "latent_res", "hardware", "wall_minutes", ...}
     evaluation  {"settings": {...}, "classes": {name: metrics}, "mean": {...}, "baseline_mean": {...},
                  "seconds": {...}}   (``generation.evaluate.evaluate_generator``'s result)
+    evaluation_seeds  {"cfg", "structure_cfg", "steps", "seeds": [...], "classes": {name: {"1nna_mean",
+                 "1nna_sd", "1nna_min", "1nna_max", "cov_mean", "cov_sd", ...}}}   (the same test over
+                 sampling seeds: ``scripts/generation_seeds.py --record``)
 """
 
 from __future__ import annotations
@@ -88,6 +91,17 @@ def model_card(info: GeneratorInfo, size: int | None = None) -> str:
         if sec:
             out += ["", "Seconds: " + ", ".join(f"{k} {_fmt(float(v))}" for k, v in sec.items())
                     + (f", on {ev['device']}" if ev.get("device") else "") + "."]
+        out.append("")
+    seeds = p.get("evaluation_seeds")
+    if seeds:
+        out += ["## Over sampling seeds", "",
+                f"The evaluation above repeated for sampling seeds {', '.join(map(str, seeds['seeds']))} (cfg "
+                f"{seeds['cfg']}, stage 1's cfg {seeds['structure_cfg']}, Euler steps {seeds['steps']}; "
+                "`scripts/generation_seeds.py`): a class's 1-NNA moves from one draw of samples to the next.", "",
+                "| class | 1-NNA mean | sd | min | max | COV mean | sd |", "|---|---|---|---|---|---|---|"]
+        for name, m in seeds["classes"].items():
+            out.append(f"| {name} | " + " | ".join(_fmt(m.get(k)) for k in ("1nna_mean", "1nna_sd", "1nna_min",
+                                                                        "1nna_max", "cov_mean", "cov_sd")) + " |")
         out.append("")
     out += ["## Provenance", "", "```json", json.dumps(p, indent=2, sort_keys=True), "```", ""]
     return "\n".join(out)

@@ -250,6 +250,21 @@ def record_decoder(path, vae) -> int:
     return write_payload(p, obj)
 
 
+def update_provenance(path, entries: Mapping) -> int:
+    """Set the plain ``entries`` in the provenance of the generator file ``path`` (a later evaluation,
+    say); the network and its config are kept as they are. Rewrites the file atomically; returns the
+    bytes written."""
+    p = Path(path)
+    obj = read_generator(p)
+    provenance = {**obj.get("provenance", {}), **dict(entries)}
+    try:
+        check_plain(provenance, "provenance")
+    except SpecError as exc:
+        raise WeightsError(f"cannot update {p}: {exc}") from exc
+    obj["provenance"] = provenance
+    return write_payload(p, obj)
+
+
 def check_vae(info: GeneratorInfo, vae, vae_path) -> None:
     """ValueError unless the VAE model ``vae`` fits the latents the generator was trained on: the same latent
     side or the same decoder (module docstring)."""
