@@ -33,6 +33,7 @@ from topomesh.pretrained.weights import (
     WeightsError,
     check_payload,
     checkpoint_meta,
+    merged_provenance,
     resolve_device,
     state_digest,
     torch_load_safe,
@@ -256,12 +257,7 @@ def update_provenance(path, entries: Mapping) -> int:
     bytes written."""
     p = Path(path)
     obj = read_generator(p)
-    provenance = {**obj.get("provenance", {}), **dict(entries)}
-    try:
-        check_plain(provenance, "provenance")
-    except SpecError as exc:
-        raise WeightsError(f"cannot update {p}: {exc}") from exc
-    obj["provenance"] = provenance
+    obj["provenance"] = merged_provenance(obj, entries, p)
     return write_payload(p, obj)
 
 

@@ -314,15 +314,22 @@ def load_autoencoder(path=None, device="cpu", *,
     return model, WeightsInfo(path=p, source=source, dtype=dtype, config=config, provenance=provenance, num_params=n)
 
 
-def update_provenance(path, changes: Mapping) -> int:
-    """Merge ``changes`` (a plain dict) into a weights file's provenance, keeping its tensors bit for
-    bit; returns the bytes written (the lead adds GPU time, held-out metrics, ... this way)."""
-    obj = read_weights(path)
+def merged_provenance(obj: Mapping, changes: Mapping, path) -> dict:
+    """A weights payload's provenance with ``changes`` merged in, checked to be plain (WeightsError
+    naming ``path`` otherwise); shared by the VAE and generator files."""
     prov = {**obj.get("provenance", {}), **dict(changes)}
     try:
         check_plain(prov, "provenance")
     except SpecError as exc:
         raise WeightsError(f"cannot update {path}: {exc}") from exc
+    return prov
+
+
+def update_provenance(path, changes: Mapping) -> int:
+    """Merge ``changes`` (a plain dict) into a weights file's provenance, keeping its tensors bit for
+    bit; returns the bytes written (the lead adds GPU time, held-out metrics, ... this way)."""
+    obj = read_weights(path)
+    prov = merged_provenance(obj, changes, path)
     return write_payload(Path(path), _payload(obj["state_dict"], obj["config"], prov, obj["dtype"]))
 
 
