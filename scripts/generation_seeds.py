@@ -121,8 +121,11 @@ def record(result: dict) -> None:
     from topomesh.generation.model_card import write_card
     from topomesh.generation.weights import card_path, update_provenance
 
-    full = [s for s in result["settings"] if all(m["seeds"] == len(s["seeds"]) for n, m in s["summary"].items()
-                                                 if n != "mean") and len(s["seeds"]) > 1]
+    def complete(s: dict) -> bool:  # every held-out class, each at every seed of the setting
+        classes = {n: m for n, m in s["summary"].items() if n != "mean"}
+        return set(classes) == set(result["refs"]) and all(m["seeds"] == len(s["seeds"]) for m in classes.values())
+
+    full = [s for s in result["settings"] if complete(s) and len(s["seeds"]) > 1]
     if len(full) != 1:
         raise SystemExit(f"--record: need exactly one setting with every class at every seed (and two or more "
                          f"seeds), found {len(full)}")

@@ -79,3 +79,6 @@ def test_record_needs_one_setting_with_every_class_at_every_seed(tmp_path):
     b = _sweep(tmp_path / "b", {1: {"tube": 0.76}})
     with pytest.raises(SystemExit, match="found 0"):   # box was scored at seed 0 only
         generation_seeds.main(["--merge", str(a), str(b), "--out", str(tmp_path / "m"), "--record"])
+    c = _sweep(tmp_path / "c", {0: {"tube": 0.8}, 1: {"tube": 0.76}}, structure_cfg=5.0)
+    with pytest.raises(SystemExit, match="found 0"):   # tube alone at both seeds is not every class
+        generation_seeds.main(["--merge", str(a), str(c), "--out", str(tmp_path / "n"), "--record"])
