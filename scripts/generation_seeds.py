@@ -36,17 +36,12 @@ TARGETS = {"1nna": 0.75, "cov": 0.4}   # issue 19: 1-NNA at most 0.75 and COV at
 
 
 def run_references(run: Path) -> dict[str, list[Reference]]:
-    """The held-out shapes of a generator run's test split, per class (its saved config rebuilds the
-    data module, as the run's test does)."""
-    from hydra.utils import instantiate
-    from omegaconf import OmegaConf
+    """The held-out shapes of a generator run's test split, per class (``image_conditioning.test_items``:
+    its saved config rebuilds the data module, as the run's test does)."""
+    from image_conditioning import test_items  # a script beside this one
 
-    cfg = OmegaConf.load(run / "config.yaml")
-    cfg.paths.root_dir, cfg.paths.output_dir = str(Path(__file__).resolve().parents[1]), str(run)
-    dm = instantiate(cfg.data)
-    dm.setup("test")
     refs: dict[str, list[Reference]] = {}
-    for it in dm.splits["test"].items:
+    for it in test_items(run):
         refs.setdefault(it["label"], []).append(Reference(it["ref_points"].float(), float(it["sharp_frac"])))
     return refs
 
