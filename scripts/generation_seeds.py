@@ -5,6 +5,7 @@ sampling seeds and guidance settings, against one fixed set of held-out shapes.
     python scripts/generation_seeds.py --run RUN --save-refs refs64.pt        # a run's test split, saved
     python scripts/generation_seeds.py --refs refs64.pt --res 64 --seeds 0 1 2 3 \\
         --structure-cfg 3 1.5 5 --device cuda --out docs/generation/seeds64
+    python scripts/generation_seeds.py --refs refs64.pt --structure-sampler heun --structure-steps 13 --out heun
     python scripts/generation_seeds.py --refs refs64.pt --classes tube --seeds 5 6 --out more   # one class
     python scripts/generation_seeds.py --merge docs/generation/seeds64/seeds.json more/seeds.json --out all
 
@@ -20,6 +21,7 @@ that meet the targets (1-NNA <= 0.75, COV >= 0.4).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import statistics
 import time
@@ -80,6 +82,23 @@ def summarise(runs: list[dict], names: list[str] | None = None) -> dict[str, dic
     return out
 
 
+def setting_of(s: dict, steps: int) -> dict:
+    """A setting's sampling parameters; files written before stage 1 had a solver and steps of its own
+    used Euler at the sweep's steps."""
+    return {"cfg": s["cfg"], "structure_cfg": s["structure_cfg"],
+            "structure_sampler": s.get("structure_sampler", "euler"),
+            "structure_steps": s.get("structure_steps", steps)}
+
+
+def setting_key(s: dict) -> tuple:
+    return s["cfg"], s["structure_cfg"], s["structure_sampler"], s["structure_steps"]
+
+
+def setting_name(s: dict) -> str:
+    return (f"cfg {s['cfg']} structure_cfg {s['structure_cfg']} structure {s['structure_sampler']} "
+            f"x{s['structure_steps']}")
+
+
 def merge(paths: list[Path]) -> dict:
     """One result of several sweeps of the same generator: each setting's runs, by seed (a seed scored
     twice is kept once; the samples are the same), summarised again."""
@@ -89,8 +108,8 @@ def merge(paths: list[Path]) -> dict:
     settings: dict[tuple, dict] = {}
     for part in parts:
         for s in part["settings"]:
-            key = (s["cfg"], s["structure_cfg"])
-            into = settings.setdefault(key, {"cfg": s["cfg"], "structure_cfg": s["structure_cfg"], "runs": {}})
+            s = {**setting_of(s, part["steps"]), "runs": s["runs"]}
+            into = settings.setdefault(setting_key(s), {**setting_of(s, part["steps"]), "runs": {}})
             for run in s["runs"]:
                 got = into["runs"].setdefault(run["seed"], {"seed": run["seed"], "classes": {},
                                                             "seconds": run["seconds"]})
@@ -105,8 +124,8 @@ def merge(paths: list[Path]) -> dict:
                    for n in sorted({n for r in runs for n in r["classes"]})}
         if names:
             summary["mean"] = summarise(runs, sorted(names))["mean"]
-        out["settings"].append({"cfg": s["cfg"], "structure_cfg": s["structure_cfg"], "seeds": sorted(s["runs"]),
-                                "runs": runs, "summary": summary})
+        out["settings"].append({**setting_of(s, out["steps"]), "seeds": sorted(s["runs"]), "runs": runs,
+                                "summary": summary})
     return out
 
 
@@ -126,6 +145,9 @@ def record(result: dict) -> None:
                          f"seeds), found {len(full)}")
     s = full[0]
     keys = ("1nna_mean", "1nna_sd", "1nna_min", "1nna_max", "cov_mean", "cov_sd", "seeds")
+    if (s["structure_sampler"], s["structure_steps"]) != ("euler", result["steps"]):
+        raise SystemExit("--record: the model card describes Euler sampling at one number of steps for both "
+                         f"stages; this setting is {setting_name(s)}")
     update_provenance(result["weights"], {"evaluation_seeds": {
         "cfg": s["cfg"], "structure_cfg": s["structure_cfg"], "steps": result["steps"], "seeds": s["seeds"],
         "classes": {n: {k: m[k] for k in keys} for n, m in s["summary"].items() if n != "mean"}}})
@@ -152,6 +174,10 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--structure-cfg", type=float, nargs="+", default=[None],
                     help="stage 1's guidance scales (default: --cfg's)")
     ap.add_argument("--steps", type=int, default=25)
+    ap.add_argument("--structure-sampler", nargs="+", default=["euler"], choices=["euler", "heun"],
+                    help="stage 1's ODE solvers (stage 2 keeps Euler)")
+    ap.add_argument("--structure-steps", type=int, nargs="+", default=[None],
+                    help="stage 1's steps (default --steps; heun takes two velocity calls a step)")
     ap.add_argument("--classes", nargs="+", default=None,
                     help="score only these classes (each keeps the samples it gets in the full test)")
     ap.add_argument("--device", default="cpu")
@@ -191,22 +217,25 @@ def main(argv: list[str] | None = None) -> None:
               "seeds": args.seeds, "targets": TARGETS, "refs": {n: len(r) for n, r in refs.items() if r},
               "settings": []}
     settings, t0 = result["settings"], time.perf_counter()
-    for cfg in args.cfg:
-        for scfg in args.structure_cfg:
-            settings.append({"cfg": cfg, "structure_cfg": cfg if scfg is None else scfg, "runs": []})
+    for cfg, scfg, sampler, ssteps in itertools.product(args.cfg, args.structure_cfg, args.structure_sampler,
+                                                        args.structure_steps):
+        settings.append({"cfg": cfg, "structure_cfg": cfg if scfg is None else scfg, "structure_sampler": sampler,
+                         "structure_steps": ssteps or args.steps, "runs": []})
     # seeds outermost: a sweep cut short has compared every setting on its first seeds
     for seed in args.seeds:
         for setting in settings:
             res = evaluate_generator(gen, vae, refs, steps=args.steps, cfg=setting["cfg"],
-                                     structure_cfg=setting["structure_cfg"], seed=seed)
+                                     structure_cfg=setting["structure_cfg"], seed=seed,
+                                     structure_steps=setting["structure_steps"],
+                                     structure_sampler=setting["structure_sampler"])
             setting["runs"].append({"seed": seed, "classes": res["classes"], "seconds": res["seconds"]})
             setting["summary"] = summarise(setting["runs"])
             write_result(args.out, result)  # after every run: a sweep cut short keeps what it scored
-            print(f"seed {seed} cfg {setting['cfg']} structure_cfg {setting['structure_cfg']}: "
+            print(f"seed {seed} {setting_name(setting)}: "
                   + ", ".join(f"{n} {m['1nna']:.3f}" for n, m in res["classes"].items())
                   + f" ({time.perf_counter() - t0:.0f} s)", flush=True)
     for s in settings:
-        print(f"cfg {s['cfg']} structure_cfg {s['structure_cfg']}: " + ", ".join(
+        print(f"{setting_name(s)}: " + ", ".join(
             f"{n} {v['1nna_mean']:.3f}±{v['1nna_sd']:.3f}" for n, v in s["summary"].items()))
 
 

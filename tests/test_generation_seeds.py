@@ -39,10 +39,10 @@ def test_summary_over_seeds():
     assert s["mean"]["1nna_mean"] == pytest.approx((0.80 + 0.85 + 0.81) / 3) and s["box"]["seeds"] == 3
 
 
-def _sweep(path: Path, runs: dict[int, dict[str, float]], structure_cfg: float = 3.0) -> Path:
+def _sweep(path: Path, runs: dict[int, dict[str, float]], structure_cfg: float = 3.0, **solver) -> Path:
     result = {"weights": "g.pt", "vae": "v.pt", "steps": 25, "targets": generation_seeds.TARGETS,
               "refs": {n: 10 for r in runs.values() for n in r},
-              "settings": [{"cfg": 3.0, "structure_cfg": structure_cfg, "runs": [
+              "settings": [{"cfg": 3.0, "structure_cfg": structure_cfg, **solver, "runs": [
                   {"seed": seed, "classes": {n: {"1nna": v, "cov": 0.5} for n, v in r.items()}, "seconds": {}}
                   for seed, r in runs.items()]}]}
     generation_seeds.write_result(path, result)
@@ -66,6 +66,23 @@ def test_sweeps_of_one_generator_merge_by_setting_and_seed(tmp_path):
     other.write_text(other.read_text().replace('"g.pt"', '"h.pt"'))
     with pytest.raises(SystemExit, match="different generators"):
         generation_seeds.main(["--merge", str(a), str(other), "--out", str(tmp_path / "n")])
+
+
+def test_stage_one_solvers_are_settings_of_their_own(tmp_path):
+    """An older file (no solver keys) is Euler at the sweep's steps, so it merges with an explicit one;
+    Heun stays apart, and --record refuses it (the card describes Euler sampling)."""
+    old = _sweep(tmp_path / "a", {0: {"tube": 0.8}})
+    euler = _sweep(tmp_path / "b", {1: {"tube": 0.7}}, structure_sampler="euler", structure_steps=25)
+    heun = _sweep(tmp_path / "c", {0: {"tube": 0.6}, 1: {"tube": 0.7}}, structure_sampler="heun",
+                  structure_steps=13)
+    generation_seeds.main(["--merge", str(old), str(euler), str(heun), "--out", str(tmp_path / "m")])
+    m = generation_seeds.json.loads((tmp_path / "m" / "seeds.json").read_text())
+    by = {(s["structure_sampler"], s["structure_steps"]): s for s in m["settings"]}
+    assert sorted(by) == [("euler", 25), ("heun", 13)]
+    assert by[("euler", 25)]["seeds"] == [0, 1]
+    assert by[("heun", 13)]["summary"]["tube"]["1nna_mean"] == pytest.approx(0.65)
+    with pytest.raises(SystemExit, match="Euler sampling"):
+        generation_seeds.main(["--merge", str(heun), "--out", str(tmp_path / "n"), "--record"])
 
 
 def test_a_file_that_is_not_a_references_file_is_refused(tmp_path):

@@ -31,3 +31,4 @@ sparse_conv_impl: gather_gemm   # or per_offset: one gather / matmul / scatter p
 batched_extraction: true        # decode and score all grids of a batch at once, tiled into one grid
 compile: false                  # torch.compile the dense MLPs (slow first steps; meant for GPUs)
 frozen: []                      # network parts kept fixed, e.g. [encoder, latent]: a decoder-only fine-tune
+lr_scale: {}                    # per-part lr multipliers, e.g. {decoder: 0.1}: a whole-model fine-tune that spares the decoder

@@ -34,6 +34,25 @@ def test_euler_sampler_transports_noise_to_the_data_gaussian():
     assert torch.allclose(one, mu.expand(5, 2), atol=1e-9)
 
 
+def test_heun_sampler_is_second_order_and_beats_euler_at_equal_cost():
+    """For Gaussian data the flow maps noise eps to exactly mu + sigma eps: Heun's error falls about
+    4x when the steps double (second order), Euler's about 2x, and Heun with n steps (2n velocity calls)
+    is closer than Euler with 2n."""
+    mu, sigma = torch.tensor([1.5, -0.5], dtype=torch.float64), torch.tensor([0.3, 0.8], dtype=torch.float64)
+    noise = torch.randn(500, 2, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+    exact = mu + sigma * noise
+    v = gaussian_velocity(mu, sigma)
+
+    def err(sampler, n):
+        return (flow.ode_sample(sampler, v, noise, n) - exact).abs().max().item()
+
+    assert 3.0 < err("heun", 8) / err("heun", 16) < 5.0
+    assert 1.5 < err("euler", 8) / err("euler", 16) < 2.5
+    assert err("heun", 8) < 0.2 * err("euler", 16)
+    with pytest.raises(ValueError, match="unknown sampler 'rk4'"):
+        flow.ode_sample("rk4", v, noise, 4)
+
+
 def test_time_grid_runs_from_noise_to_data():
     t = flow.time_grid(5)
     assert t[0] == 1 and t[-1] == 0 and bool((t[1:] < t[:-1]).all())

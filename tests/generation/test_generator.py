@@ -157,6 +157,23 @@ def test_structure_cfg_guides_stage_one_alone():
     assert any(not torch.equal(a.coords, b.coords) for a, b in zip(base, other, strict=True))
 
 
+def test_structure_sampler_changes_stage_one_alone():
+    gen = tiny()
+    randomise(gen)
+    kw = dict(steps=3, cfg=3.0, seed=5)
+    base = gen.sample(3, "plane", **kw)
+    heun = gen.sample(3, "plane", structure_sampler="heun", **kw)
+    labels = torch.full((3,), gen.label_id("plane"))
+    want = gen.sample_structure(labels, 8, 3, 3.0, 1.0, _item_generators(5, 0, 3), sampler="heun")
+    assert torch.equal(torch.cat([torch.cat([torch.full((z.coords.shape[0], 1), k), z.coords], 1)
+                                  for k, z in enumerate(heun)]), want)
+    # stage 2 keeps Euler: on a voxel set both runs share, its features are the same
+    same = [(a, b) for a, b in zip(base, heun, strict=True) if torch.equal(a.coords, b.coords)]
+    assert all(torch.equal(a.feats, b.feats) for a, b in same)
+    with pytest.raises(ValueError, match="unknown sampler 'rk4'"):
+        gen.sample(1, "plane", structure_sampler="rk4", **kw)
+
+
 def test_bad_sampling_arguments_are_refused():
     gen = tiny()
     with pytest.raises(UnknownClassError, match="unknown class 'gear'; known classes: shell, plane"):

@@ -137,6 +137,30 @@ def test_a_decoder_only_fine_tune_changes_the_decoder_alone(batch):
     assert changed == {"decoder"}
 
 
+def test_lr_scale_gives_each_part_its_own_rate_through_the_scheduler():
+    model = tiny(lr_scale={"decoder": 0.1},
+                 scheduler=partial(torch.optim.lr_scheduler.CosineAnnealingLR, T_max=10, eta_min=0.0))
+    conf = model.configure_optimizers()
+    opt, sched = conf["optimizer"], conf["lr_scheduler"]["scheduler"]
+    lrs = {g["name"]: g["lr"] for g in opt.param_groups}
+    assert lrs == pytest.approx({"encoder": 1e-3, "latent": 1e-3, "decoder": 1e-4})
+    assert {id(p) for g in opt.param_groups for p in g["params"]} == {id(p) for p in model.parameters()}
+    for _ in range(5):
+        opt.step()
+        sched.step()
+    lrs = {g["name"]: g["lr"] for g in opt.param_groups}
+    assert lrs["decoder"] == pytest.approx(0.1 * lrs["encoder"]) and lrs["encoder"] == pytest.approx(5e-4)
+
+
+def test_lr_scale_leaves_frozen_parts_out_and_checks_its_names():
+    model = tiny(frozen=["encoder"], lr_scale={"decoder": 0.5})
+    assert [g["name"] for g in model.configure_optimizers().param_groups] == ["latent", "decoder"]
+    with pytest.raises(ValueError, match=r"lr_scale: unknown network parts \['decodr'\]"):
+        tiny(lr_scale={"decodr": 0.1})
+    with pytest.raises(ValueError, match="must be > 0"):
+        tiny(lr_scale={"decoder": 0.0})
+
+
 def test_frozen_is_kept_as_a_plain_list_in_the_hyperparameters():
     from omegaconf import ListConfig
 

@@ -93,6 +93,8 @@ def _mean(rows: Sequence[dict], key: str) -> float:
 def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, references: Mapping[str, Sequence[Reference]],
                        *, num_samples: int | None = None, steps: int = 25, cfg: float = 3.0, shift: float = 1.0,
                        seed: int = 0, points: int = 2048, structure_cfg: float | None = None,
+                       structure_steps: int | None = None, sampler: str = "euler",
+                       structure_sampler: str | None = None,
                        baseline: Mapping[str, Sequence[GeneratedLatent]] | None = None,
                        structures: Mapping[str, Sequence[GeneratedLatent]] | None = None, out_dir=None,
                        render_size: int = 128, max_renders: int = 16, decode_batch_size: int = 16,
@@ -113,7 +115,8 @@ def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, referen
         n = num_samples or len(refs)
         t0 = time.perf_counter()
         lat = generator.sample(n, name, steps=steps, cfg=cfg, shift=shift, seed=seed + 7919 * k,
-                               batch_size=sample_batch_size, structure_cfg=structure_cfg)
+                               batch_size=sample_batch_size, structure_cfg=structure_cfg,
+                               structure_steps=structure_steps, sampler=sampler, structure_sampler=structure_sampler)
         _sync(dev)
         t1 = time.perf_counter()
         meshes = decode_latents(vae, lat, batch_size=decode_batch_size)
@@ -142,7 +145,9 @@ def evaluate_generator(generator: LatentGenerator, vae: MeshAutoencoder, referen
               "seconds": timing, "device": str(dev),
               "settings": {"steps": steps, "cfg": cfg, "shift": shift, "seed": seed, "points": points,
                            "num_samples": num_samples,
-                           "structure_cfg": cfg if structure_cfg is None else structure_cfg}}
+                           "structure_cfg": cfg if structure_cfg is None else structure_cfg,
+                           "structure_steps": structure_steps or steps, "sampler": sampler,
+                           "structure_sampler": structure_sampler or sampler}}
     for key, rows in (("baseline", base), ("stage2", stage2)):
         if rows:
             result[key] = rows

@@ -6,8 +6,9 @@ Convention: ``t = 0`` is data and ``t = 1`` is noise, on the straight path
 
 whose velocity ``dx_t / dt = eps - x_0`` is what the network predicts (``velocity_target``). The
 loss is its mean squared error. Sampling integrates ``dx/dt = v(x, t)`` from pure noise at ``t = 1``
-down to ``t = 0`` with Euler steps (``euler_sample``). Classifier-free guidance mixes the velocities
-of one conditional and one unconditional pass: ``v = v_uncond + scale (v_cond - v_uncond)``
+down to ``t = 0`` with Euler steps (``euler_sample``) or Heun's second-order steps (``heun_sample``:
+two velocity calls a step, an error that falls with the square of the step). Classifier-free guidance
+mixes the velocities of one conditional and one unconditional pass: ``v = v_uncond + scale (v_cond - v_uncond)``
 (``scale = 1``: the conditional model alone; 0: the unconditional one).
 
 Everything here is a pure tensor function; the device follows the inputs. Random numbers are drawn
@@ -23,6 +24,7 @@ from collections.abc import Callable
 import torch
 
 T_SAMPLINGS = ("uniform", "logit_normal")
+SAMPLERS = ("euler", "heun")
 
 
 def randn(shape, generator: torch.Generator | None, device, dtype=torch.float32) -> torch.Tensor:
@@ -108,3 +110,28 @@ def euler_sample(velocity: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
         v = velocity(x, t0.expand(b))
         x = x + (t1 - t0) * v.to(x.dtype)
     return x
+
+
+@torch.no_grad()
+def heun_sample(velocity: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], noise: torch.Tensor,
+                steps: int = 13, shift: float = 1.0, batch_size: int | None = None) -> torch.Tensor:
+    """Integrate dx/dt = velocity(x, t) from t = 1 to 0 with Heun's method (the trapezoidal
+    predictor-corrector of EDM): each step takes an Euler step, evaluates the velocity there and
+    moves by the mean of the two velocities. ``2 * steps`` velocity calls; arguments as ``euler_sample``."""
+    ts = time_grid(steps, shift, noise.device)
+    b = noise.shape[0] if batch_size is None else batch_size
+    x = noise
+    for t0, t1 in itertools.pairwise(ts):
+        v0 = velocity(x, t0.expand(b)).to(x.dtype)
+        v1 = velocity(x + (t1 - t0) * v0, t1.expand(b)).to(x.dtype)
+        x = x + (t1 - t0) * 0.5 * (v0 + v1)
+    return x
+
+
+def ode_sample(sampler: str, velocity: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+               noise: torch.Tensor, steps: int, shift: float = 1.0, batch_size: int | None = None) -> torch.Tensor:
+    """``euler_sample`` or ``heun_sample`` by name (``SAMPLERS``)."""
+    if sampler not in SAMPLERS:
+        raise ValueError(f"unknown sampler {sampler!r}; choose one of {SAMPLERS}")
+    fn = euler_sample if sampler == "euler" else heun_sample
+    return fn(velocity, noise, steps, shift, batch_size=batch_size)

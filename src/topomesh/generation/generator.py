@@ -240,14 +240,14 @@ class LatentGenerator(nn.Module):
     def sample_structure(self, labels: torch.Tensor, latent_res: int | None = None, steps: int = 25,
                          cfg: float = 3.0, shift: float = 1.0,
                          generators: Sequence[torch.Generator] | None = None,
-                         image: torch.Tensor | None = None) -> torch.Tensor:
+                         image: torch.Tensor | None = None, sampler: str = "euler") -> torch.Tensor:
         """Sampled voxel sets for labels (B,): (N, 4) int64 (batch, x, y, z), unique, sorted, in
         [0, latent_res). ``generators``: one CPU generator per item (its noise), or None. ``image``:
-        (B, image_dim) image features (``image_features``), or None."""
+        (B, image_dim) image features (``image_features``), or None. ``sampler``: ``flow.SAMPLERS``."""
         r = self.latent_res if latent_res is None else int(latent_res)
         self.structure.check_res(r)
         noise = _item_noise([(1, 1, r, r, r)] * labels.shape[0], generators, labels.device)
-        x = flow.euler_sample(self._structure_velocity(labels, cfg, image), noise, steps, shift)
+        x = flow.ode_sample(sampler, self._structure_velocity(labels, cfg, image), noise, steps, shift)
         occ = structure_occupancy((x > self.threshold).float(), self.structure_target)
         return drop_small_components(signal_to_coords(occ, 0.5), r, self.min_component)
 
@@ -255,7 +255,7 @@ class LatentGenerator(nn.Module):
     def sample_features(self, coords: torch.Tensor, labels: torch.Tensor, latent_res: int | None = None,
                         steps: int = 25, cfg: float = 3.0, shift: float = 1.0,
                         generators: Sequence[torch.Generator] | None = None,
-                        image: torch.Tensor | None = None) -> torch.Tensor:
+                        image: torch.Tensor | None = None, sampler: str = "euler") -> torch.Tensor:
         """Sampled latents (N, C) in the VAE's scale on the voxels ``coords`` (N, 4), sorted by batch
         index, for labels (B,) and image features (B, image_dim) or None."""
         r = self.latent_res if latent_res is None else int(latent_res)
@@ -263,22 +263,25 @@ class LatentGenerator(nn.Module):
         counts = torch.bincount(coords[:, 0].cpu(), minlength=b).tolist()
         noise = _item_noise([(n, self.latent_channels) for n in counts], generators, labels.device)
         z = SparseVoxelTensor(coords, noise, r, b, validate=False)
-        f = flow.euler_sample(self._latent_velocity(z, labels, cfg, image), noise, steps, shift, batch_size=b)
+        f = flow.ode_sample(sampler, self._latent_velocity(z, labels, cfg, image), noise, steps, shift, batch_size=b)
         return self.denormalize(f)
 
     @torch.no_grad()
     def sample(self, num: int, class_name: str | None = None, *, steps: int = 25, cfg: float = 3.0,
                seed: int = 0, latent_res: int | None = None, batch_size: int = 64, shift: float = 1.0,
                structure_steps: int | None = None, structure_cfg: float | None = None,
-               images: torch.Tensor | None = None) -> list[GeneratedLatent]:
+               images: torch.Tensor | None = None, sampler: str = "euler",
+               structure_sampler: str | None = None) -> list[GeneratedLatent]:
         """``num`` latents of class ``class_name`` (None: unconditional), computed on this module's device;
         with ``images`` ((num, 1, S, S), image conditioning only), sample k is conditioned on image k too.
 
         Item k's noise comes from a CPU generator seeded with ``(seed, k)``, so a seed gives the same
         shapes on every device (up to floating-point differences) and for every ``batch_size``.
-        ``structure_steps`` (default ``steps``) and ``structure_cfg`` (default ``cfg``): stage 1's Euler
-        steps and guidance scale.
-        Raises UnknownClassError for a class the generator does not know, ValueError for num or steps < 1.
+        ``structure_steps`` (default ``steps``) and ``structure_cfg`` (default ``cfg``): stage 1's
+        integration steps and guidance scale. ``sampler``: the ODE solver of both stages (``flow.SAMPLERS``:
+        "euler", or "heun" at two velocity calls a step); ``structure_sampler``: stage 1's (default ``sampler``).
+        Raises UnknownClassError for a class the generator does not know, ValueError for num or steps < 1
+        or an unknown sampler.
         """
         if num < 1:
             raise ValueError(f"the number of samples must be >= 1, got {num}")
@@ -286,6 +289,10 @@ class LatentGenerator(nn.Module):
             raise ValueError(f"steps must be >= 1, got {steps} (structure_steps {structure_steps})")
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
+        structure_sampler = sampler if structure_sampler is None else structure_sampler
+        for name in (sampler, structure_sampler):
+            if name not in flow.SAMPLERS:
+                raise ValueError(f"unknown sampler {name!r}; choose one of {flow.SAMPLERS}")
         label = self.label_id(class_name)
         if images is not None:
             self.image_features(images[:1], 1)  # refuses images to a generator without the option
@@ -303,8 +310,9 @@ class LatentGenerator(nn.Module):
                 labels = torch.full((b,), label, dtype=torch.long, device=dev)
                 img = None if images is None else self.image_features(images[start:start + b], b)
                 coords = self.sample_structure(labels, r, structure_steps or steps,
-                                               cfg if structure_cfg is None else structure_cfg, shift, gens, img)
-                feats = self.sample_features(coords, labels, r, steps, cfg, shift, gens, img)
+                                               cfg if structure_cfg is None else structure_cfg, shift, gens, img,
+                                               structure_sampler)
+                feats = self.sample_features(coords, labels, r, steps, cfg, shift, gens, img, sampler)
                 for k in range(b):
                     m = coords[:, 0] == k
                     out.append(GeneratedLatent(coords[m, 1:].cpu(), feats[m].float().cpu(), class_name, r))

@@ -26,6 +26,7 @@ same in an uninterrupted and in a resumed run.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from functools import partial
 from pathlib import Path
 
 import lightning as L
@@ -60,6 +61,23 @@ def freeze_parts(net: MeshAutoencoder, parts: Sequence[str]) -> tuple[str, ...]:
     return parts
 
 
+def part_param_groups(net: MeshAutoencoder, lr: float, lr_scale: Mapping[str, float]) -> list[dict]:
+    """One optimizer parameter group per network part that trains, at ``lr`` times its ``lr_scale``
+    (1 where unnamed). A scheduler then scales each group from its own starting rate."""
+    scale = {str(k): float(v) for k, v in dict(lr_scale or {}).items()}
+    bad = [p for p in scale if p not in NETWORK_PARTS]
+    if bad:
+        raise ValueError(f"lr_scale: unknown network parts {bad}; choose from {list(NETWORK_PARTS)}")
+    if any(not v > 0 for v in scale.values()):
+        raise ValueError(f"lr_scale: each scale must be > 0 (freeze a part with frozen=[...]), got {scale}")
+    groups = []
+    for part in NETWORK_PARTS:
+        params = [p for p in getattr(net, part).parameters() if p.requires_grad]
+        if params:
+            groups.append({"params": params, "lr": lr * scale.get(part, 1.0), "name": part})
+    return groups
+
+
 class TopoVAE(L.LightningModule):
     """Args:
         encoder, latent, decoder: the network parts (``MeshAutoencoder`` checks that they fit).
@@ -79,6 +97,8 @@ class TopoVAE(L.LightningModule):
         frozen: network parts kept fixed (``"encoder"``, ``"latent"``, ``"decoder"``): left out of the
             optimizer and of autograd. Freezing encoder and latent fine-tunes the decoder alone and keeps
             the latent space, so a generator trained on the latents still fits (``latent_cache.latent_space_digest``).
+        lr_scale: per-part multipliers of the optimizer's learning rate, e.g. ``{"decoder": 0.1}``: a
+            whole-model fine-tune that moves a trained decoder more gently than the encoder.
         close_holes: validation and test score (and export) each decoded mesh with the holes closed
             where the pruning dropped a cell of a crossing edge (``pretrained.closing``: watertight, what
             ``topomesh-reconstruct`` writes); False: the decoder's mesh as it is, open there.
@@ -92,17 +112,20 @@ class TopoVAE(L.LightningModule):
                  gt_band: int = 0, metrics: Mapping | None = None, num_renders: int = 2, render_size: int = 256,
                  export_glb: bool = True, seed: int = 0, sparse_conv_impl: str = "gather_gemm",
                  batched_extraction: bool = True, compile: bool = False, frozen: Sequence[str] = (),
-                 close_holes: bool = False):
+                 close_holes: bool = False, lr_scale: Mapping[str, float] | None = None):
         super().__init__()
         # plain containers only, so that checkpoints load with torch.load(weights_only=True)
         metrics = {str(k): v for k, v in dict(metrics or {}).items()}
         frozen = [str(p) for p in (frozen or ())]
+        lr_scale = {str(k): float(v) for k, v in dict(lr_scale or {}).items()}
         if not 0.0 <= teacher_forcing_ratio <= 1.0:
             raise ValueError(f"teacher_forcing_ratio must be in [0, 1], got {teacher_forcing_ratio}")
         if scheduler_interval not in ("step", "epoch"):
             raise ValueError(f"scheduler_interval must be 'step' or 'epoch', got {scheduler_interval!r}")
         self.net = MeshAutoencoder(encoder, latent, decoder)
         self.frozen = freeze_parts(self.net, frozen)
+        self.lr_scale = lr_scale
+        part_param_groups(self.net, 1.0, lr_scale)  # check the names now, not at the first step
         self.loss = loss if loss is not None else TopoMeshLoss()
         set_sparse_conv_impl(self.net, sparse_conv_impl)
         # a loss scored per shape (the render ablation) would only extract every batch twice
@@ -241,11 +264,17 @@ class TopoVAE(L.LightningModule):
     def configure_optimizers(self):
         if self.optimizer_factory is None:
             raise ValueError("TopoVAE needs an optimizer factory (e.g. functools.partial(torch.optim.AdamW, lr=1e-4))")
-        opt = self.optimizer_factory(params=[p for p in self.parameters() if p.requires_grad])
+        if self.lr_scale:
+            base_lr = self.optimizer_factory.keywords.get("lr") if isinstance(self.optimizer_factory, partial) else None
+            if base_lr is None:
+                raise ValueError("lr_scale needs an optimizer factory with its lr, e.g. partial(AdamW, lr=1e-4)")
+            opt = self.optimizer_factory(params=part_param_groups(self.net, float(base_lr), self.lr_scale))
+        else:
+            opt = self.optimizer_factory(params=[p for p in self.parameters() if p.requires_grad])
         if self.scheduler_factory is None:
             return opt
         return {"optimizer": opt, "lr_scheduler": {"scheduler": self.scheduler_factory(optimizer=opt),
                                                    "interval": self.scheduler_interval}}
 
 
-__all__ = ["LOGGED_METRICS", "METRIC_KEYS", "NETWORK_PARTS", "TopoVAE", "freeze_parts"]
+__all__ = ["LOGGED_METRICS", "METRIC_KEYS", "NETWORK_PARTS", "TopoVAE", "freeze_parts", "part_param_groups"]
