@@ -98,7 +98,9 @@ class TopoVAE(L.LightningModule):
             optimizer and of autograd. Freezing encoder and latent fine-tunes the decoder alone and keeps
             the latent space, so a generator trained on the latents still fits (``latent_cache.latent_space_digest``).
         lr_scale: per-part multipliers of the optimizer's learning rate, e.g. ``{"decoder": 0.1}``: a
-            whole-model fine-tune that moves a trained decoder more gently than the encoder.
+            whole-model fine-tune that moves a trained decoder more gently than the encoder. A
+            scheduler moves each part's rate from its own start, but an absolute floor
+            (CosineAnnealingLR's ``eta_min``) is shared: every part ends at that same rate.
         close_holes: validation and test score (and export) each decoded mesh with the holes closed
             where the pruning dropped a cell of a crossing edge (``pretrained.closing``: watertight, what
             ``topomesh-reconstruct`` writes); False: the decoder's mesh as it is, open there.
