@@ -42,6 +42,7 @@ def one_error_line(capsys) -> str:
     (["--class", "gear"], "unknown class 'gear'; known classes: box, tube"),
     (["--num", "0"], "--num must be >= 1"),
     (["--steps", "0"], "--steps must be >= 1"),
+    (["--structure-steps", "0"], "--structure-steps must be >= 1"),
     (["--cfg", "nan"], "--cfg must be a finite number"),
     (["--threads", "0"], "--threads must be >= 1"),
     (["--device", "tpu"], "unknown device 'tpu': use cpu, cuda or cuda:N"),
@@ -105,6 +106,12 @@ def test_a_run_writes_watertight_meshes_a_grid_and_a_summary(tmp_path, capsys, w
     assert main([str(tmp_path / "u"), "--weights", str(weights), "--num", "3", "--steps", "3", "--seed", "1",
                  "--no-render"]) == 0
     assert list((tmp_path / "u").glob("uncond_00*.obj"))
+    # stage 1 by Heun's method: recorded in the summary, and the samples are the generator's own
+    heun = tmp_path / "heun"
+    assert main([str(heun), "--weights", str(weights), "--class", "tube", "--num", "3", "--steps", "3",
+                 "--seed", "1", "--no-render", "--structure-sampler", "heun", "--structure-steps", "2"]) == 0
+    got = json.loads((heun / "samples.json").read_text())
+    assert (got["structure_sampler"], got["structure_steps"], got["steps"]) == ("heun", 2, 3)
 
 
 def test_list_classes(capsys, weights):

@@ -32,7 +32,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("out_dir", nargs="?", help="output folder (created)")
     ap.add_argument("--class", dest="class_name", default=None, help="class to sample (default: unconditional)")
     ap.add_argument("--num", type=int, default=4, help="number of shapes (default 4)")
-    ap.add_argument("--steps", type=int, default=25, help="Euler steps of each stage (default 25)")
+    ap.add_argument("--steps", type=int, default=25, help="ODE steps of each stage (default 25)")
+    ap.add_argument("--structure-sampler", choices=("euler", "heun"), default="euler",
+                    help="stage 1's ODE solver (default euler; heun takes two velocity calls a step, so "
+                         "--structure-steps 13 costs about what 25 Euler steps do)")
+    ap.add_argument("--structure-steps", type=int, default=None, help="stage 1's steps (default --steps)")
     ap.add_argument("--cfg", type=float, default=3.0, help="classifier-free guidance scale (default 3.0; 1: none)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
@@ -61,6 +65,8 @@ def _check_numbers(args) -> str | None:
         return f"--num must be >= 1, got {args.num}"
     if args.steps < 1:
         return f"--steps must be >= 1, got {args.steps}"
+    if args.structure_steps is not None and args.structure_steps < 1:
+        return f"--structure-steps must be >= 1, got {args.structure_steps}"
     if not math.isfinite(args.cfg) or args.cfg < 0:
         return f"--cfg must be a finite number >= 0, got {args.cfg}"
     if args.batch_size < 1:
@@ -154,7 +160,8 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     latents = gen.sample(args.num, args.class_name, steps=args.steps, cfg=args.cfg, seed=args.seed,
-                         batch_size=args.batch_size, images=images)
+                         batch_size=args.batch_size, images=images, structure_sampler=args.structure_sampler,
+                         structure_steps=args.structure_steps)
     sync()
     t1 = time.perf_counter()
     meshes = decode_latents(vae, latents, batch_size=args.batch_size)
@@ -173,6 +180,7 @@ def main(argv=None) -> int:
         atomic_write(out / "grid.png", png_bytes(render_grid([(m.verts, m.faces) for m in meshes], cols=8)))
     t3 = time.perf_counter()
     summary = {"class": args.class_name, "image": args.image, "num": args.num, "steps": args.steps,
+               "structure_sampler": args.structure_sampler, "structure_steps": args.structure_steps or args.steps,
                "cfg": args.cfg, "seed": args.seed,
                "device": str(dev), "generator": str(info.path), "vae": str(vinfo.path), "res": info.res,
                "seconds": {"sample": t1 - t0, "decode": t2 - t1, "write": t3 - t2}, "samples": rows}
