@@ -108,8 +108,8 @@ def merge(paths: list[Path]) -> dict:
     settings: dict[tuple, dict] = {}
     for part in parts:
         for s in part["settings"]:
-            s = {**setting_of(s, part["steps"]), "runs": s["runs"]}
-            into = settings.setdefault(setting_key(s), {**setting_of(s, part["steps"]), "runs": {}})
+            params = setting_of(s, part["steps"])
+            into = settings.setdefault(setting_key(params), {**params, "runs": {}})
             for run in s["runs"]:
                 got = into["runs"].setdefault(run["seed"], {"seed": run["seed"], "classes": {},
                                                             "seconds": run["seconds"]})

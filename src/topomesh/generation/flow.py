@@ -128,10 +128,15 @@ def heun_sample(velocity: Callable[[torch.Tensor, torch.Tensor], torch.Tensor], 
     return x
 
 
+def check_sampler(sampler: str) -> None:
+    """Raises ValueError unless ``sampler`` is one of ``SAMPLERS``."""
+    if sampler not in SAMPLERS:
+        raise ValueError(f"unknown sampler {sampler!r}; choose one of {SAMPLERS}")
+
+
 def ode_sample(sampler: str, velocity: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
                noise: torch.Tensor, steps: int, shift: float = 1.0, batch_size: int | None = None) -> torch.Tensor:
     """``euler_sample`` or ``heun_sample`` by name (``SAMPLERS``)."""
-    if sampler not in SAMPLERS:
-        raise ValueError(f"unknown sampler {sampler!r}; choose one of {SAMPLERS}")
+    check_sampler(sampler)
     fn = euler_sample if sampler == "euler" else heun_sample
     return fn(velocity, noise, steps, shift, batch_size=batch_size)

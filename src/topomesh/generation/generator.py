@@ -290,9 +290,8 @@ class LatentGenerator(nn.Module):
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         structure_sampler = sampler if structure_sampler is None else structure_sampler
-        for name in (sampler, structure_sampler):
-            if name not in flow.SAMPLERS:
-                raise ValueError(f"unknown sampler {name!r}; choose one of {flow.SAMPLERS}")
+        for name in (sampler, structure_sampler):  # before any batch is sampled
+            flow.check_sampler(name)
         label = self.label_id(class_name)
         if images is not None:
             self.image_features(images[:1], 1)  # refuses images to a generator without the option
