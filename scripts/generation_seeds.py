@@ -129,11 +129,13 @@ def merge(paths: list[Path]) -> dict:
     return out
 
 
-def record(result: dict) -> None:
+def record(result: dict, set_sampling: bool = False) -> None:
     """Store the summary of the setting whose every class has every seed in the generator file it
-    scored (``evaluation_seeds``), and regenerate the file's model card."""
+    scored (``evaluation_seeds``), and regenerate the file's model card. The setting's stage-1 solver
+    and steps must be the file's default (``weights.stage1_sampling``), or, with ``set_sampling``,
+    become it (provenance ``sampling``), so that the card scores what ``topomesh-generate`` samples."""
     from topomesh.generation.model_card import write_card
-    from topomesh.generation.weights import card_path, update_provenance
+    from topomesh.generation.weights import card_path, load_generator, stage1_sampling, update_provenance
 
     def complete(s: dict) -> bool:  # every held-out class, each at every seed of the setting
         classes = {n: m for n, m in s["summary"].items() if n != "mean"}
@@ -145,12 +147,20 @@ def record(result: dict) -> None:
                          f"seeds), found {len(full)}")
     s = full[0]
     keys = ("1nna_mean", "1nna_sd", "1nna_min", "1nna_max", "cov_mean", "cov_sd", "seeds")
-    if (s["structure_sampler"], s["structure_steps"]) != ("euler", result["steps"]):
-        raise SystemExit("--record: the model card describes Euler sampling at one number of steps for both "
-                         f"stages; this setting is {setting_name(s)}")
-    update_provenance(result["weights"], {"evaluation_seeds": {
+    stage1 = (s["structure_sampler"], s["structure_steps"])
+    sampler, steps = stage1_sampling(load_generator(result["weights"])[1])
+    entries = {}
+    if set_sampling:
+        entries["sampling"] = dict(zip(("structure_sampler", "structure_steps"), stage1, strict=True))
+    elif stage1 != (sampler, steps or result["steps"]):
+        raise SystemExit(f"--record: this setting samples stage 1 with {stage1[0]} x{stage1[1]}, the file's default is "
+                         f"{sampler} x{steps or result['steps']}; pass --set-sampling to make the setting's its "
+                         "default")
+    entries["evaluation_seeds"] = {
         "cfg": s["cfg"], "structure_cfg": s["structure_cfg"], "steps": result["steps"], "seeds": s["seeds"],
-        "classes": {n: {k: m[k] for k in keys} for n, m in s["summary"].items() if n != "mean"}}})
+        "structure_sampler": stage1[0], "structure_steps": stage1[1],
+        "classes": {n: {k: m[k] for k in keys} for n, m in s["summary"].items() if n != "mean"}}
+    update_provenance(result["weights"], entries)
     print(f"recorded in {result['weights']}; card {write_card(result['weights'], card_path(result['weights']))}")
 
 
@@ -186,7 +196,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--record", action="store_true",
                     help="with --merge: store the summary of the setting that all classes have at every seed in "
                          "the generator file's provenance (evaluation_seeds) and regenerate its model card")
+    ap.add_argument("--set-sampling", action="store_true",
+                    help="with --record: make that setting's stage-1 solver and steps the file's default "
+                         "(provenance 'sampling', which topomesh-generate uses)")
     args = ap.parse_args(argv)
+    if args.set_sampling and not args.record:
+        ap.error("--set-sampling needs --record")
     torch.set_num_threads(args.threads)
     if args.merge:
         if args.out is None:
@@ -194,7 +209,7 @@ def main(argv: list[str] | None = None) -> None:
         result = merge(args.merge)
         write_result(args.out, result)
         if args.record:
-            record(result)
+            record(result, set_sampling=args.set_sampling)
         return
     refs = run_references(args.run) if args.run else load_references(args.refs)
     if args.save_refs:

@@ -70,7 +70,7 @@ def test_sweeps_of_one_generator_merge_by_setting_and_seed(tmp_path):
 
 def test_stage_one_solvers_are_settings_of_their_own(tmp_path):
     """An older file (no solver keys) is Euler at the sweep's steps, so it merges with an explicit one;
-    Heun stays apart, and --record refuses it (the card describes Euler sampling)."""
+    Heun stays apart."""
     old = _sweep(tmp_path / "a", {0: {"tube": 0.8}})
     euler = _sweep(tmp_path / "b", {1: {"tube": 0.7}}, structure_sampler="euler", structure_steps=25)
     heun = _sweep(tmp_path / "c", {0: {"tube": 0.6}, 1: {"tube": 0.7}}, structure_sampler="heun",
@@ -81,8 +81,31 @@ def test_stage_one_solvers_are_settings_of_their_own(tmp_path):
     assert sorted(by) == [("euler", 25), ("heun", 13)]
     assert by[("euler", 25)]["seeds"] == [0, 1]
     assert by[("heun", 13)]["summary"]["tube"]["1nna_mean"] == pytest.approx(0.65)
-    with pytest.raises(SystemExit, match="Euler sampling"):
+
+
+def test_record_keeps_the_card_to_the_files_default_solver(tmp_path):
+    """--record refuses a setting whose stage-1 solver is not the file's default; --set-sampling makes it
+    the default, and the card and topomesh-generate follow."""
+    from tests.generation.test_weights import VAE_ID, small_generator
+    from topomesh.generation.weights import load_generator, save_generator, stage1_sampling
+
+    g = tmp_path / "g.pt"
+    save_generator(g, small_generator(), VAE_ID)
+    heun = _sweep(tmp_path / "c", {0: {"tube": 0.6}, 1: {"tube": 0.7}}, structure_sampler="heun",
+                  structure_steps=13)
+    heun.write_text(heun.read_text().replace('"g.pt"', generation_seeds.json.dumps(str(g))))
+    with pytest.raises(SystemExit, match="the file's default is euler x25; pass --set-sampling"):
         generation_seeds.main(["--merge", str(heun), "--out", str(tmp_path / "n"), "--record"])
+    with pytest.raises(SystemExit):
+        generation_seeds.main(["--merge", str(heun), "--out", str(tmp_path / "n"), "--set-sampling"])
+    generation_seeds.main(["--merge", str(heun), "--out", str(tmp_path / "n"), "--record", "--set-sampling"])
+    _, info = load_generator(g)
+    assert stage1_sampling(info) == ("heun", 13)
+    seeds = info.provenance["evaluation_seeds"]
+    assert (seeds["structure_sampler"], seeds["structure_steps"], seeds["seeds"]) == ("heun", 13, [0, 1])
+    card = (tmp_path / "MODEL_CARD.md").read_text()
+    assert "stage 1 Heun steps 13, stage 2 Euler steps 25" in card and "| tube | 0.65 |" in card
+    generation_seeds.main(["--merge", str(heun), "--out", str(tmp_path / "n"), "--record"])  # now the default
 
 
 def test_a_file_that_is_not_a_references_file_is_refused(tmp_path):

@@ -14,7 +14,7 @@ from topomesh.generation.generator import LatentGenerator
 from topomesh.generation.latent_cache import vae_digest
 from topomesh.generation.sparse_dit import SparseLatentDiT
 from topomesh.generation.structure import StructureFlow
-from topomesh.generation.weights import DEFAULT_GENERATOR, SHIPPED_GENERATORS, save_generator
+from topomesh.generation.weights import DEFAULT_GENERATOR, SHIPPED_GENERATORS, save_generator, update_provenance
 from topomesh.pretrained import DEFAULT_WEIGHTS, load_autoencoder, save_weights
 
 
@@ -112,6 +112,17 @@ def test_a_run_writes_watertight_meshes_a_grid_and_a_summary(tmp_path, capsys, w
                  "--seed", "1", "--no-render", "--structure-sampler", "heun", "--structure-steps", "2"]) == 0
     got = json.loads((heun / "samples.json").read_text())
     assert (got["structure_sampler"], got["structure_steps"], got["steps"]) == ("heun", 2, 3)
+    # a file that names stage 1's solver is sampled with it by default: the same shapes as the flags give
+    named = tmp_path / "named.pt"
+    named.write_bytes(weights.read_bytes())
+    update_provenance(named, {"sampling": {"structure_sampler": "heun", "structure_steps": 2}})
+    by_file = tmp_path / "by_file"
+    assert main([str(by_file), "--weights", str(named), "--class", "tube", "--num", "3", "--steps", "3",
+                 "--seed", "1", "--no-render"]) == 0
+    got = json.loads((by_file / "samples.json").read_text())
+    assert (got["structure_sampler"], got["structure_steps"]) == ("heun", 2)
+    assert [r["faces"] for r in got["samples"]] == [r["faces"] for r in
+                                                    json.loads((heun / "samples.json").read_text())["samples"]]
 
 
 def test_list_classes(capsys, weights):

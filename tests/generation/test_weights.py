@@ -25,6 +25,7 @@ from topomesh.generation.weights import (
     read_generator,
     record_decoder,
     save_generator,
+    stage1_sampling,
     update_provenance,
 )
 from topomesh.pretrained import DEFAULT_WEIGHTS, WeightsError, load_autoencoder
@@ -75,6 +76,34 @@ def test_update_provenance_keeps_the_network_and_the_card_shows_the_seeds(tmp_pa
     assert "## Over sampling seeds" in card and "| a | 0.7 | 0.02 | 0.68 | 0.72 | 0.5 | 0.01 |" in card
     with pytest.raises(WeightsError, match="cannot update"):
         update_provenance(tmp_path / "g.pt", {"bad": object()})
+
+
+def test_the_file_names_stage_ones_default_solver(tmp_path):
+    """provenance 'sampling' is what topomesh-generate uses unless told otherwise; the card says it; a bad
+    entry is refused when written and when read."""
+    from topomesh.generation.model_card import write_card
+
+    save_generator(tmp_path / "g.pt", small_generator(), VAE_ID)
+    _, info = load_generator(tmp_path / "g.pt")
+    assert info.sampling is None and stage1_sampling(info) == ("euler", None)
+    assert "Euler at `--steps` (25) in both stages" in write_card(tmp_path / "g.pt", tmp_path / "c.md").read_text()
+    update_provenance(tmp_path / "g.pt", {"sampling": {"structure_sampler": "heun", "structure_steps": 13}})
+    _, info = load_generator(tmp_path / "g.pt")
+    assert stage1_sampling(info) == ("heun", 13)
+    assert stage1_sampling(info, steps=20) == ("heun", 20)        # the caller's steps, the file's solver
+    assert stage1_sampling(info, "euler") == ("euler", None)      # the file's steps only with its solver
+    assert stage1_sampling(info, "heun") == ("heun", 13)
+    assert "stage 1 Heun, 13 steps; stage 2 Euler" in write_card(tmp_path / "g.pt", tmp_path / "c.md").read_text()
+    for bad in ({"structure_sampler": "rk4", "structure_steps": 13}, {"structure_sampler": "heun"},
+                {"structure_sampler": "heun", "structure_steps": 0}, {"structure_sampler": "heun",
+                                                                      "structure_steps": 1.5}):
+        with pytest.raises(WeightsError, match="provenance 'sampling' must be"):
+            update_provenance(tmp_path / "g.pt", {"sampling": bad})
+    obj = torch.load(tmp_path / "g.pt", weights_only=True)
+    obj["provenance"]["sampling"] = {"structure_sampler": "rk4", "structure_steps": 4}
+    torch.save(obj, tmp_path / "bad.pt")
+    with pytest.raises(WeightsError, match=r"bad\.pt: provenance 'sampling' must be"):
+        load_generator(tmp_path / "bad.pt")
 
 
 def test_bad_files_are_refused(tmp_path):

@@ -32,11 +32,13 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("out_dir", nargs="?", help="output folder (created)")
     ap.add_argument("--class", dest="class_name", default=None, help="class to sample (default: unconditional)")
     ap.add_argument("--num", type=int, default=4, help="number of shapes (default 4)")
-    ap.add_argument("--steps", type=int, default=25, help="ODE steps of each stage (default 25)")
-    ap.add_argument("--structure-sampler", choices=("euler", "heun"), default="euler",
-                    help="stage 1's ODE solver (default euler; heun takes two velocity calls a step, so "
-                         "--structure-steps 13 costs about what 25 Euler steps do)")
-    ap.add_argument("--structure-steps", type=int, default=None, help="stage 1's steps (default --steps)")
+    ap.add_argument("--steps", type=int, default=25,
+                    help="Euler steps of stage 2, and of stage 1 unless the generator file names its own (default 25)")
+    ap.add_argument("--structure-sampler", choices=("euler", "heun"), default=None,
+                    help="stage 1's ODE solver (default: the generator file's, else euler; heun takes two velocity "
+                         "calls a step, so --structure-steps 13 costs about what 25 Euler steps do)")
+    ap.add_argument("--structure-steps", type=int, default=None,
+                    help="stage 1's steps (default: the file's for its solver, else --steps)")
     ap.add_argument("--cfg", type=float, default=3.0, help="classifier-free guidance scale (default 3.0; 1: none)")
     ap.add_argument("--seed", type=int, default=0, help="seed of the noise (default 0)")
     ap.add_argument("--device", default="cpu", help="cpu, cuda or cuda:N (default cpu)")
@@ -93,7 +95,13 @@ def main(argv=None) -> int:
     from topomesh.generation.evaluate import render_grid
     from topomesh.generation.generator import UnknownClassError
     from topomesh.generation.metrics import is_watertight
-    from topomesh.generation.weights import SHIPPED_IMAGE_GENERATOR, check_vae, load_generator, shipped_generator
+    from topomesh.generation.weights import (
+        SHIPPED_IMAGE_GENERATOR,
+        check_vae,
+        load_generator,
+        shipped_generator,
+        stage1_sampling,
+    )
     from topomesh.lit.artifacts import save_obj
     from topomesh.pretrained.weights import WeightsError, load_autoencoder, resolve_device
     from topomesh.render import png_bytes
@@ -158,10 +166,11 @@ def main(argv=None) -> int:
         if dev.type == "cuda":
             torch.cuda.synchronize(dev)
 
+    sampler, structure_steps = stage1_sampling(info, args.structure_sampler, args.structure_steps)
     t0 = time.perf_counter()
     latents = gen.sample(args.num, args.class_name, steps=args.steps, cfg=args.cfg, seed=args.seed,
-                         batch_size=args.batch_size, images=images, structure_sampler=args.structure_sampler,
-                         structure_steps=args.structure_steps)
+                         batch_size=args.batch_size, images=images, structure_sampler=sampler,
+                         structure_steps=structure_steps)
     sync()
     t1 = time.perf_counter()
     meshes = decode_latents(vae, latents, batch_size=args.batch_size)
@@ -180,7 +189,7 @@ def main(argv=None) -> int:
         atomic_write(out / "grid.png", png_bytes(render_grid([(m.verts, m.faces) for m in meshes], cols=8)))
     t3 = time.perf_counter()
     summary = {"class": args.class_name, "image": args.image, "num": args.num, "steps": args.steps,
-               "structure_sampler": args.structure_sampler, "structure_steps": args.structure_steps or args.steps,
+               "structure_sampler": sampler, "structure_steps": structure_steps or args.steps,
                "cfg": args.cfg, "seed": args.seed,
                "device": str(dev), "generator": str(info.path), "vae": str(vinfo.path), "res": info.res,
                "seconds": {"sample": t1 - t0, "decode": t2 - t1, "write": t3 - t2}, "samples": rows}

@@ -6,9 +6,10 @@ Known provenance keys (all optional, plain values):
     training    {"data": ..., "steps", "epochs", "classes", "res", "latent_res", "hardware", "wall_minutes", ...}
     evaluation  {"settings": {...}, "classes": {name: metrics}, "mean": {...}, "baseline_mean": {...},
                  "seconds": {...}}   (``generation.evaluate.evaluate_generator``'s result)
-    evaluation_seeds  {"cfg", "structure_cfg", "steps", "seeds": [...], "classes": {name: {"1nna_mean",
-                 "1nna_sd", "1nna_min", "1nna_max", "cov_mean", "cov_sd", ...}}}   (the same test over
-                 sampling seeds: ``scripts/generation_seeds.py --record``)
+    sampling    {"structure_sampler", "structure_steps"}: stage 1's default solver (``weights.stage1_sampling``)
+    evaluation_seeds  {"cfg", "structure_cfg", "steps", "structure_sampler", "structure_steps", "seeds": [...],
+                 "classes": {name: {"1nna_mean", "1nna_sd", "1nna_min", "1nna_max", "cov_mean", "cov_sd", ...}}}
+                 (the same test over sampling seeds: ``scripts/generation_seeds.py --record``)
 """
 
 from __future__ import annotations
@@ -27,6 +28,14 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return "—" if math.isnan(v) else f"{v:.4g}"
     return "—" if v is None else str(v)
+
+
+def _solvers(seeds: dict) -> str:
+    """The ODE solvers of an ``evaluation_seeds`` entry (files before stage 1 had its own: Euler)."""
+    sampler, steps = seeds.get("structure_sampler", "euler"), seeds.get("structure_steps", seeds["steps"])
+    if (sampler, steps) == ("euler", seeds["steps"]):
+        return f"Euler steps {seeds['steps']}"
+    return f"stage 1 {sampler.capitalize()} steps {steps}, stage 2 Euler steps {seeds['steps']}"
 
 
 def _vae_rule(info: GeneratorInfo) -> str:
@@ -57,6 +66,9 @@ def model_card(info: GeneratorInfo, size: int | None = None) -> str:
             f"{g['threshold']}" + ("; stage 1 models the solid (the shell with its cavity filled), and a sample's "
                                    "latent voxels are its boundary layer" if g.get("structure_target") == "solid"
                                    else ""),
+            "- sampling (`topomesh-generate`'s default): "
+            + (f"stage 1 {info.sampling['structure_sampler'].capitalize()}, {info.sampling['structure_steps']} steps; "
+               "stage 2 Euler at `--steps` (25)" if info.sampling else "Euler at `--steps` (25) in both stages"),
             f"- classes ({len(g['classes'])}): {', '.join(g['classes']) or '(unconditional only)'}; classifier-free "
             "guidance through the extra 'no class' label",
             *([f"- image conditioning (`topomesh-generate --image`): depth images "
@@ -96,7 +108,7 @@ def model_card(info: GeneratorInfo, size: int | None = None) -> str:
     if seeds:
         out += ["## Over sampling seeds", "",
                 f"The evaluation above repeated for sampling seeds {', '.join(map(str, seeds['seeds']))} (cfg "
-                f"{seeds['cfg']}, stage 1's cfg {seeds['structure_cfg']}, Euler steps {seeds['steps']}; "
+                f"{seeds['cfg']}, stage 1's cfg {seeds['structure_cfg']}, {_solvers(seeds)}; "
                 "`scripts/generation_seeds.py`): a class's 1-NNA moves from one draw of samples to the next.", "",
                 "| class | 1-NNA mean | sd | min | max | COV mean | sd |", "|---|---|---|---|---|---|---|"]
         for name, m in seeds["classes"].items():

@@ -9,13 +9,17 @@ checksum and plain-value helpers it uses).
      "config": {"generator": LatentGenerator.spec(),           # networks, classes, latent statistics
                 "vae": {"state_sha256": hex, "latent_sha256": hex,                   # the VAE whose latents it learnt
                         "decoder_sha256": hex, "file": name}},                     # (decoder_sha256: newer files)
-     "provenance": {...}}
+     "provenance": {...}}                 # optional "sampling": stage 1's default solver (below)
 
 The generator samples latents of one VAE: ``config["vae"]["state_sha256"]`` is that VAE's
 ``latent_cache.vae_digest``, ``latent_sha256`` its ``latent_space_digest`` (encoder and latent head) and
 ``decoder_sha256`` its ``decoder_digest``. ``check_vae`` passes a VAE with the same latent side (a
 decoder-only fine-tune of that VAE) or the same decoder (an encoder-only fine-tune: the sampled latents
 decode to the same meshes) and refuses any other. Files without ``latent_sha256`` accept only the exact VAE.
+
+``provenance["sampling"]`` = ``{"structure_sampler": "euler" | "heun", "structure_steps": int}`` is the
+stage-1 solver that ``topomesh-generate`` uses unless told otherwise (the setting the file's card
+scores); files without it sample stage 1 with Euler at the run's ``--steps``.
 """
 
 from __future__ import annotations
@@ -26,6 +30,7 @@ from pathlib import Path
 
 import torch
 
+from topomesh.generation.flow import SAMPLERS
 from topomesh.generation.generator import LatentGenerator, build_generator
 from topomesh.generation.latent_cache import decoder_digest, latent_space_digest, latent_space_mismatch
 from topomesh.pretrained.spec import SpecError, check_plain
@@ -102,6 +107,39 @@ class GeneratorInfo:
     def latent_res(self) -> int:
         return int(self.config["generator"]["latent_res"])
 
+    @property
+    def sampling(self) -> dict | None:
+        """Stage 1's default solver, ``{"structure_sampler", "structure_steps"}``, or None (Euler at the
+        caller's steps)."""
+        s = self.provenance.get("sampling")
+        return None if s is None else {"structure_sampler": s["structure_sampler"],
+                                       "structure_steps": int(s["structure_steps"])}
+
+
+def stage1_sampling(info: GeneratorInfo, sampler: str | None = None,
+                    steps: int | None = None) -> tuple[str, int | None]:
+    """Stage 1's (solver, steps) for a run of the generator ``info``: what the caller names, else the
+    file's ``sampling``; steps None means the run's steps (Euler at them for a file without ``sampling``).
+    The file's steps apply only with the file's solver."""
+    default = info.sampling or {"structure_sampler": "euler", "structure_steps": None}
+    sampler = default["structure_sampler"] if sampler is None else sampler
+    if steps is None and sampler == default["structure_sampler"]:
+        steps = default["structure_steps"]
+    return sampler, steps
+
+
+def check_sampling(sampling, where) -> None:
+    """WeightsError naming ``where`` unless ``sampling`` is None or ``{"structure_sampler": one of
+    SAMPLERS, "structure_steps": a positive int}``."""
+    if sampling is None:
+        return
+    ok = (isinstance(sampling, dict) and set(sampling) == {"structure_sampler", "structure_steps"}
+          and sampling["structure_sampler"] in SAMPLERS and isinstance(sampling["structure_steps"], int)
+          and not isinstance(sampling["structure_steps"], bool) and sampling["structure_steps"] >= 1)
+    if not ok:
+        raise WeightsError(f"{where}: provenance 'sampling' must be {{'structure_sampler': one of {SAMPLERS}, "
+                           f"'structure_steps': a positive int}}, got {sampling!r}")
+
 
 def _check_config(config, where) -> dict:
     if not isinstance(config, dict) or not isinstance(config.get("generator"), dict) \
@@ -153,6 +191,7 @@ def _checked_generator(obj, p: Path) -> dict:
         check_plain(obj.get("provenance", {}), "provenance")
     except SpecError as exc:
         raise WeightsError(f"{p}: {exc}") from exc
+    check_sampling(obj.get("provenance", {}).get("sampling"), p)
     return obj
 
 
@@ -257,6 +296,7 @@ def update_provenance(path, entries: Mapping) -> int:
     bytes written."""
     p = Path(path)
     obj = read_generator(p)
+    check_sampling(entries.get("sampling"), p)
     obj["provenance"] = merged_provenance(obj, entries, p)
     return write_payload(p, obj)
 
