@@ -221,6 +221,8 @@ def test_the_shipped_generators_sample_watertight_shapes_on_the_cpu(shipped):
     shipped_files = [*SHIPPED_GENERATORS.values(), SHIPPED_IMAGE_GENERATOR]
     assert sum(p.stat().st_size for p in shipped_files) <= 20_000_000
     assert SHIPPED_CARDS[info.res].is_file()
+    # the 64^3 file samples stage 1 with Heun (its card's over-seeds table); the 32^3 one with Euler
+    assert stage1_sampling(info) == {32: ("euler", None), 64: ("heun", 13)}[info.res]
     assert info.classes and next(gen.parameters()).device.type == "cpu"
     latents = gen.sample(2, info.classes[0], steps=10, cfg=3.0, seed=0)
     assert all(0 < z.num_voxels and int(z.coords.max()) < info.latent_res for z in latents)
