@@ -17,6 +17,6 @@ for res in $ress; do
   python3 "$here/eval.py" "ckpt_path=$ckpt" "trainer=$dev" "remesher.device=$remesh_dev" "data.res=$res" \
     "hydra.run.dir=$eval_dir/heldout_$res" model.num_renders=0 "$@"
   python3 "$here/eval.py" "ckpt_path=$ckpt" "trainer=$dev" "remesher.device=$remesh_dev" "data.res=$res" \
-    +data.source.test_split=train "trainer.limit_test_batches=${TRAIN_ITEMS:-60}" \
+    ++data.source.test_split=train "trainer.limit_test_batches=${TRAIN_ITEMS:-60}" \
     "hydra.run.dir=$eval_dir/train_$res" model.num_renders=0 "$@"
 done
