@@ -31,6 +31,7 @@ PAPER = [("TopoMesh (paper)", "Topo-Bench", "1024³", 1.882, 0.917, 0.932, 0.993
          ("TopoMesh (paper)", "Dora-Bench", "128³", 1.126, 0.973, 0.915, 0.995)]
 TARGETS = {"f1": 0.95, "f1_sharp": 0.90, "anc": 0.98}  # issue 18, held-out shared meshes at 128³
 GROUPS = {"shared": "shared meshes (Topo-Bench-mini, 17 real meshes)", "cad": "procedural CAD, held-out split",
+          "cad_aligned": "axis-aligned CAD parts, held-out split", "cad_flat_aligned": "thin plates, held-out split",
           "pybullet": "pybullet objects, held-out split"}
 
 
