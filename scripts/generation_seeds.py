@@ -30,7 +30,7 @@ from pathlib import Path
 import torch
 
 from topomesh.generation.evaluate import Reference, evaluate_generator
-from topomesh.generation.weights import check_vae, load_generator, shipped_generator
+from topomesh.generation.weights import check_vae, load_generator, shipped_generator, stage1_sampling
 from topomesh.pretrained.weights import load_autoencoder, torch_load_safe
 from topomesh.utils.files import atomic_write
 
@@ -135,7 +135,7 @@ def record(result: dict, set_sampling: bool = False) -> None:
     and steps must be the file's default (``weights.stage1_sampling``), or, with ``set_sampling``,
     become it (provenance ``sampling``), so that the card scores what ``topomesh-generate`` samples."""
     from topomesh.generation.model_card import write_card
-    from topomesh.generation.weights import card_path, load_generator, stage1_sampling, update_provenance
+    from topomesh.generation.weights import card_path, update_provenance
 
     def complete(s: dict) -> bool:  # every held-out class, each at every seed of the setting
         classes = {n: m for n, m in s["summary"].items() if n != "mean"}
@@ -184,10 +184,12 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--structure-cfg", type=float, nargs="+", default=[None],
                     help="stage 1's guidance scales (default: --cfg's)")
     ap.add_argument("--steps", type=int, default=25)
-    ap.add_argument("--structure-sampler", nargs="+", default=["euler"], choices=["euler", "heun"],
-                    help="stage 1's ODE solvers (stage 2 keeps Euler)")
+    ap.add_argument("--structure-sampler", nargs="+", default=[None], choices=["euler", "heun"],
+                    help="stage 1's ODE solvers (default: the generator file's, as topomesh-generate samples, else "
+                         "euler; stage 2 keeps Euler)")
     ap.add_argument("--structure-steps", type=int, nargs="+", default=[None],
-                    help="stage 1's steps (default --steps; heun takes two velocity calls a step)")
+                    help="stage 1's steps (default: the file's for its solver, else --steps; heun takes two "
+                         "velocity calls a step)")
     ap.add_argument("--classes", nargs="+", default=None,
                     help="score only these classes (each keeps the samples it gets in the full test)")
     ap.add_argument("--device", default="cpu")
@@ -234,6 +236,7 @@ def main(argv: list[str] | None = None) -> None:
     settings, t0 = result["settings"], time.perf_counter()
     for cfg, scfg, sampler, ssteps in itertools.product(args.cfg, args.structure_cfg, args.structure_sampler,
                                                         args.structure_steps):
+        sampler, ssteps = stage1_sampling(info, sampler, ssteps)
         settings.append({"cfg": cfg, "structure_cfg": cfg if scfg is None else scfg, "structure_sampler": sampler,
                          "structure_steps": ssteps or args.steps, "runs": []})
     # seeds outermost: a sweep cut short has compared every setting on its first seeds

@@ -86,7 +86,7 @@ def test_stage_one_solvers_are_settings_of_their_own(tmp_path):
 def test_record_keeps_the_card_to_the_files_default_solver(tmp_path):
     """--record refuses a setting whose stage-1 solver is not the file's default; --set-sampling makes it
     the default, and the card and topomesh-generate follow."""
-    from tests.generation.test_weights import VAE_ID, small_generator
+    from tests.generation.nets import VAE_ID, small_generator
     from topomesh.generation.weights import load_generator, save_generator, stage1_sampling
 
     g = tmp_path / "g.pt"

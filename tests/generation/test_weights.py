@@ -9,13 +9,11 @@ import io
 import pytest
 import torch
 
+from tests.generation.nets import VAE_ID, small_generator
 from tests.helpers import assert_valid_mesh
 from tests.pretrained.unsafe import RAN, Payload
 from topomesh.generation.decode import decode_latents
-from topomesh.generation.generator import LatentGenerator
 from topomesh.generation.latent_cache import latent_space_mismatch, vae_digest, vae_identity
-from topomesh.generation.sparse_dit import SparseLatentDiT
-from topomesh.generation.structure import StructureFlow
 from topomesh.generation.weights import (
     SHIPPED_CARDS,
     SHIPPED_GENERATORS,
@@ -29,18 +27,6 @@ from topomesh.generation.weights import (
     update_provenance,
 )
 from topomesh.pretrained import DEFAULT_WEIGHTS, WeightsError, load_autoencoder
-
-VAE_ID = {"state_sha256": "ab" * 32, "file": "vae.pt"}
-
-
-def small_generator() -> LatentGenerator:
-    torch.manual_seed(0)
-    gen = LatentGenerator(StructureFlow(2, 16, 1, 2, 2, 2.0, 2), SparseLatentDiT(2, 8, 16, 1, 2, 64, 2.0, 2),
-                          ["a", "b"], [0.1] * 8, [1.5] * 8, 4, 16)
-    with torch.no_grad():
-        for p in gen.parameters():
-            p.normal_(0, 0.1)
-    return gen
 
 
 def test_round_trip_fp32_is_exact_and_fp16_is_close(tmp_path):
