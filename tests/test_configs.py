@@ -148,7 +148,7 @@ def test_trainer_options_instantiate(tmp_path, trainer):
 
 # paper-scale runs (Table 3, the shipped model, its GPU fine-tune) and their resolution; the others: CPU
 GPU_EXPERIMENTS = {"overfit": 128, "corpus_vae": 32, "corpus_vae_gpu_aligned_encoder": 64,
-                   "corpus_vae_gpu_full_128": 128}
+                   "corpus_vae_gpu_full_128": 128, "corpus_vae_gpu_encoder_128": 128}
 # an hour or minutes a variant
 LONG_CPU_EXPERIMENTS = {"corpus_vae_cpu", "corpus_vae_cpu_finetune", "corpus_vae_cpu_64", "corpus_vae_cpu_128",
                         "ablation_cpu", "ablation_cpu_64"}
