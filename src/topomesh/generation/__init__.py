@@ -10,7 +10,7 @@ guidance, or unconditional. The VAE decoder turns the latents into watertight me
     vae, _ = load_autoencoder()
     meshes = decode_latents(vae, gen.sample(4, "box", steps=25, cfg=3.0, seed=0))
 
-Modules: ``flow`` (rectified flow: loss, Euler sampler, guidance), ``layers`` / ``structure`` /
+Modules: ``flow`` (rectified flow: loss, Euler and Heun samplers, guidance), ``layers`` / ``structure`` /
 ``sparse_dit`` (the networks), ``generator`` (both stages, training losses and sampling),
 ``latent_cache`` + ``datamodule`` (a data set encoded once by the VAE; the training data),
 ``latent_flow_module`` (the Lightning module), ``decode`` (latents -> meshes), ``metrics`` (COV, MMD,
